@@ -15,6 +15,7 @@ import numpy as np
 import trimesh
 
 from .model import Camera, DirectionalLight, MeshInstance, Scene, Settings
+from .shapes import quad_mesh
 
 TABLE_ALBEDO = (0.75, 0.75, 0.75)
 CARD_ALBEDO = (0.85, 0.06, 0.05)
@@ -22,9 +23,7 @@ OBJECT_ALBEDO = (0.95, 0.75, 0.05)
 
 
 def _quad(name, size_x, size_z, object_to_world, albedo) -> MeshInstance:
-    a, b = size_x / 2, size_z / 2
-    verts = np.array([[-a, 0, -b], [-a, 0, b], [a, 0, b], [a, 0, -b]], dtype=np.float64)
-    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    verts, faces = quad_mesh(size_x, size_z)
     return MeshInstance(name, verts, faces, np.asarray(object_to_world, dtype=np.float64), np.array(albedo))
 
 

@@ -1,5 +1,6 @@
 """Read the validation scenes' ``scene.json`` (format ``gt-scene/1``, see
-``shared/validation/SCHEMA.md``) into the in-memory :class:`~deltafield.scene.model.Scene`.
+``shared/validation/SCHEMA.md``) into the in-memory :class:`~deltafield.scene.model.Scene`:
+the ``.json`` branch of :func:`deltafield.scene.loader.load_scene`, which callers use.
 
 Every renderer (the real-time one and the Mitsuba reference) then works from the
 same Scene object, so a validation scene cannot be described twice in two ways.
@@ -7,16 +8,17 @@ same Scene object, so a validation scene cannot be described twice in two ways.
 
 from __future__ import annotations
 
-import math
+import json
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ..errors import InputError
 from .model import Camera, DirectionalLight, MeshInstance, Scene, SpotLight
-from .shapes import box_mesh, quad_mesh
+from .reading import intrinsic_matrix, object_transform, read_mesh, read_scene_text, rigid_pose, shape_mesh, unit_vector
+from .schema import RGB, CameraSpec, DirectionalSpec, Intrinsics, Matrix4, ObjectSpec, Vec3
 
 # A camera pose must be a rigid motion; JSON files carry ~16 digits, so anything
 # looser than this is a mistake in the file rather than rounding.
@@ -28,40 +30,46 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="ignore")
 
 
-Vec3 = tuple[float, float, float]
-Matrix4 = tuple[tuple[float, float, float, float], ...]
+def _as_in(model: type[BaseModel], name: str):
+    """The TOML schema's declaration of ``model.name`` (type, constraints, default), for
+    a gt-scene key that means the same."""
+    info = model.model_fields[name]
+    return Annotated[info.annotation, info]
+
+
+# Keys and values that mean what they mean in a TOML scene are declared by its schema
+# (.schema): Vec3, RGB, Matrix4 (all finite), the camera's size and intrinsics, an
+# analytic shape's size, a directional light. The rest is this format's own.
 
 
 class _CameraJSON(_Model):
-    width: int = Field(gt=0)
-    height: int = Field(gt=0)
-    fx: float = Field(gt=0)
-    fy: float = Field(gt=0)
-    cx: float
-    cy: float
-    world_to_camera: Matrix4 = Field(min_length=4, max_length=4)
+    width: _as_in(CameraSpec, "width")
+    height: _as_in(CameraSpec, "height")
+    fx: _as_in(Intrinsics, "fx")
+    fy: _as_in(Intrinsics, "fy")
+    cx: _as_in(Intrinsics, "cx")
+    cy: _as_in(Intrinsics, "cy")
+    world_to_camera: Matrix4
 
 
 class _ObjectJSON(_Model):
     name: str | None = None
     type: Literal["mesh", "quad", "box"]
     file: str | None = None
-    size: tuple[float, ...] | None = None
-    object_to_world: Matrix4 = Field(min_length=4, max_length=4)
-    albedo: Vec3
+    size: _as_in(ObjectSpec, "size")  # its count for the type is checked in _object
+    object_to_world: Matrix4
+    albedo: RGB  # and <= 1, checked in _object
 
 
-class _DirectionalJSON(_Model):
-    type: Literal["directional"]
-    direction: Vec3
-    irradiance: Vec3
+class _DirectionalJSON(DirectionalSpec):
+    model_config = ConfigDict(extra="ignore")
 
 
 class _SpotJSON(_Model):
     type: Literal["spot"]
     position: Vec3
     direction: Vec3
-    intensity: Vec3
+    intensity: RGB
     cutoff_angle_deg: float = Field(gt=0, le=180)
     falloff_start_deg: float = Field(ge=0, le=180)
 
@@ -69,7 +77,7 @@ class _SpotJSON(_Model):
 class _PointJSON(_Model):
     type: Literal["point"]
     position: Vec3
-    intensity: Vec3
+    intensity: RGB
 
 
 class _SceneJSON(_Model):
@@ -80,20 +88,16 @@ class _SceneJSON(_Model):
 
 
 def load_gt_scene(path: str | Path, background: Literal["mu"] | None = "mu") -> Scene:
-    """Load a gt-scene/1 JSON file.
+    """Load a gt-scene/1 JSON file: the ``.json`` branch of
+    :func:`deltafield.scene.loader.load_scene` (call that one).
 
     ``background="mu"``: the background image is ``mu`` from the ``gt.npz`` next to the
     JSON (the path-traced "photo", float32); ``None``: a black background.
     """
-    import json
-
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: scene file not found")
+    text = read_scene_text(path)
     try:
-        raw = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot read scene file ({exc})") from None
+        raw = json.loads(text)
     except json.JSONDecodeError as exc:
         raise InputError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
     if not isinstance(raw, dict):
@@ -127,7 +131,7 @@ def load_gt_scene(path: str | Path, background: Literal["mu"] | None = "mu") -> 
     )
 
 
-def _validate(model: type[_Model], data, path: Path, where: str):
+def _validate(model: type[BaseModel], data, path: Path, where: str):
     try:
         return model.model_validate(data)
     except ValidationError as exc:
@@ -146,53 +150,34 @@ def _format_loc(where: str, loc: tuple) -> str:
     return out or "<top level>"
 
 
-def _matrix(rows, path: Path, field: str) -> np.ndarray:
-    m = np.asarray(rows, dtype=np.float64)
-    if m.shape != (4, 4):
-        raise InputError(f"{path}: {field}: must be a 4x4 matrix (list of 4 rows of 4 numbers)")
-    if not np.all(np.isfinite(m)):
-        raise InputError(f"{path}: {field}: holds NaN or Inf")
-    if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0]):
-        raise InputError(f"{path}: {field}: last row must be [0, 0, 0, 1] (an affine transform)")
-    return m
-
-
 def _camera(cam: _CameraJSON, path: Path) -> Camera:
-    w2c = _matrix(cam.world_to_camera, path, "camera.world_to_camera")
-    r = w2c[:3, :3]
-    if not np.allclose(r @ r.T, np.eye(3), atol=_ROTATION_TOLERANCE) or np.linalg.det(r) < 0:
-        raise InputError(f"{path}: camera.world_to_camera: the 3x3 part must be a rotation (orthonormal, det +1)")
-    k = np.array([[cam.fx, 0.0, cam.cx], [0.0, cam.fy, cam.cy], [0.0, 0.0, 1.0]], dtype=np.float64)
     return Camera(
         width=cam.width,
         height=cam.height,
-        K=k,
+        K=intrinsic_matrix(cam.fx, cam.fy, cam.cx, cam.cy),
         distortion=np.zeros(5, dtype=np.float64),
-        world_to_camera=w2c,
+        world_to_camera=rigid_pose(cam.world_to_camera, f"{path}: camera.world_to_camera", _ROTATION_TOLERANCE),
     )
 
 
 def _object(obj: _ObjectJSON, path: Path, field: str) -> MeshInstance:
     name = obj.name or field
-    o2w = _matrix(obj.object_to_world, path, f"{field}.object_to_world")
-    if abs(np.linalg.det(o2w[:3, :3])) < 1e-12:
-        raise InputError(f"{path}: {field}.object_to_world: the 3x3 part is singular")
+    if not np.allclose(obj.object_to_world[3], [0.0, 0.0, 0.0, 1.0]):
+        raise InputError(f"{path}: {field}.object_to_world: last row must be [0, 0, 0, 1] (an affine transform)")
+    o2w = object_transform(obj.object_to_world, f"{path}: {field}.object_to_world")
     albedo = np.asarray(obj.albedo, dtype=np.float64)
-    if not np.all(np.isfinite(albedo)) or np.any(albedo < 0.0) or np.any(albedo > 1.0):
+    if np.any(albedo > 1.0):
         raise InputError(f"{path}: {field}.albedo: each component must lie in [0, 1], got {list(obj.albedo)}")
 
     if obj.type == "mesh":
         if not obj.file:
             raise InputError(f"{path}: {field}.file: a mesh object needs a file")
-        vertices, faces = _read_mesh(path.parent / obj.file, path, f"{field}.file")
+        _, vertices, faces = read_mesh(path.parent / obj.file, f"{path}: {field}.file")
     else:
         want = 2 if obj.type == "quad" else 3
-        size = obj.size
-        if size is None or len(size) != want:
+        if obj.size is None or len(obj.size) != want:
             raise InputError(f"{path}: {field}.size: a {obj.type} needs {want} sizes in metres")
-        if not all(math.isfinite(s) and s > 0.0 for s in size):
-            raise InputError(f"{path}: {field}.size: sizes must be positive, got {list(size)}")
-        vertices, faces = quad_mesh(*size) if obj.type == "quad" else box_mesh(*size)
+        vertices, faces = shape_mesh(obj.type, obj.size)
 
     return MeshInstance(
         name=name,
@@ -203,41 +188,6 @@ def _object(obj: _ObjectJSON, path: Path, field: str) -> MeshInstance:
     )
 
 
-def _read_mesh(mesh_path: Path, path: Path, field: str) -> tuple[np.ndarray, np.ndarray]:
-    import trimesh
-
-    if not mesh_path.is_file():
-        raise InputError(f"{path}: {field}: mesh file {mesh_path} not found")
-    try:
-        # process=False keeps the file's triangles as they are (no merging or
-        # dropping), so every renderer sees the very same faces.
-        mesh = trimesh.load(str(mesh_path), force="mesh", process=False)
-    except Exception as exc:  # trimesh raises many kinds for unreadable files
-        raise InputError(f"{path}: {field}: cannot read mesh {mesh_path} ({exc})") from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise InputError(f"{path}: {field}: {mesh_path} holds no triangles")
-    vertices = np.asarray(mesh.vertices, dtype=np.float64)
-    faces = np.asarray(mesh.faces, dtype=np.int64)
-    if not np.all(np.isfinite(vertices)):
-        raise InputError(f"{path}: {field}: {mesh_path} has NaN or Inf vertices")
-    return vertices, faces
-
-
-def _unit(v, path: Path, field: str) -> np.ndarray:
-    d = np.asarray(v, dtype=np.float64)
-    norm = float(np.linalg.norm(d))
-    if not math.isfinite(norm) or norm < 1e-12:
-        raise InputError(f"{path}: {field}: must be a non-zero vector, got {list(v)}")
-    return d / norm
-
-
-def _non_negative_rgb(v, path: Path, field: str) -> np.ndarray:
-    rgb = np.asarray(v, dtype=np.float64)
-    if not np.all(np.isfinite(rgb)) or np.any(rgb < 0.0):
-        raise InputError(f"{path}: {field}: components must be finite and >= 0, got {list(v)}")
-    return rgb
-
-
 def _light(raw: dict, path: Path, field: str):
     kind = raw.get("type") if isinstance(raw, dict) else None
     if kind == "environment":
@@ -245,8 +195,8 @@ def _light(raw: dict, path: Path, field: str):
     if kind == "directional":
         d = _validate(_DirectionalJSON, raw, path, field)
         return DirectionalLight(
-            direction_world=_unit(d.direction, path, f"{field}.direction"),
-            irradiance_w_m2=_non_negative_rgb(d.irradiance, path, f"{field}.irradiance"),
+            direction_world=unit_vector(d.direction, f"{path}: {field}.direction"),
+            irradiance_w_m2=np.asarray(d.irradiance, dtype=np.float64),
         )
     if kind == "spot":
         s = _validate(_SpotJSON, raw, path, field)
@@ -257,8 +207,8 @@ def _light(raw: dict, path: Path, field: str):
             )
         return SpotLight(
             position_world=np.asarray(s.position, dtype=np.float64),
-            direction_world=_unit(s.direction, path, f"{field}.direction"),
-            intensity_w_sr=_non_negative_rgb(s.intensity, path, f"{field}.intensity"),
+            direction_world=unit_vector(s.direction, f"{path}: {field}.direction"),
+            intensity_w_sr=np.asarray(s.intensity, dtype=np.float64),
             inner_deg=float(s.falloff_start_deg),
             outer_deg=float(s.cutoff_angle_deg),
         )
@@ -269,7 +219,7 @@ def _light(raw: dict, path: Path, field: str):
         return SpotLight(
             position_world=np.asarray(p.position, dtype=np.float64),
             direction_world=np.array([0.0, -1.0, 0.0]),
-            intensity_w_sr=_non_negative_rgb(p.intensity, path, f"{field}.intensity"),
+            intensity_w_sr=np.asarray(p.intensity, dtype=np.float64),
             inner_deg=180.0,
             outer_deg=180.0,
         )

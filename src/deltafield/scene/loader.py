@@ -1,29 +1,43 @@
-"""TOML scene file -> Scene. Every bad input becomes one InputError naming the
-file, the field (and its line) at fault."""
+"""Scene file -> Scene: :func:`load_scene` reads both formats, TOML scenes
+(docs/scene-format.md, read here) and gt-scene/1 JSON (``shared/validation/SCHEMA.md``,
+read by :mod:`.gtjson`). Every bad input becomes one InputError naming the file, the
+field (and, in TOML, its line) at fault."""
 
 from __future__ import annotations
 
 import re
 import tomllib
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from pydantic import ValidationError
 
+from ..capture.calibration import read_calibration
+from ..capture.marker import pose_from_marker
+from ..capture.probe import lights_from_probe
 from ..errors import InputError
+from ..imageio import read_image_linear, srgb_to_linear
+from .gtjson import load_gt_scene
 from .model import Camera, DirectionalLight, MeshInstance, Scene, Settings, SpotLight, VolumeBounds
+from .reading import intrinsic_matrix, object_transform, read_mesh, read_scene_text, rigid_pose, shape_mesh, unit_vector
 from .schema import ObjectSpec, SceneSpec
-from .shapes import box_mesh, quad_mesh
+
+# A hand-written camera pose carries a few digits: its rotation may be this far from orthonormal.
+_ROTATION_TOLERANCE = 1e-4
 
 
-def load_scene(path: str | Path) -> Scene:
+def load_scene(path: str | Path, background: Literal["mu"] | None = "mu") -> Scene:
+    """Load a scene file: ``.json`` a gt-scene/1 file, any other suffix a TOML scene.
+
+    ``background`` is for gt-scene files (see :func:`.gtjson.load_gt_scene`): "mu" (the
+    default) the ``mu`` of the ``gt.npz`` beside the JSON, None a black background. A
+    TOML scene names its own background (``[background]``) and ignores it.
+    """
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: scene file not found")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot read scene file ({exc})") from None
+    if path.suffix.lower() == ".json":
+        return load_gt_scene(path, background=background)
+    text = read_scene_text(path)
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -108,8 +122,6 @@ def build_scene(spec: SceneSpec, base: Path, source: str) -> Scene:
     volume = None if spec.volume is None else VolumeBounds(np.array(spec.volume.min), np.array(spec.volume.max))
     h, w = camera.height, camera.width
     if spec.background.image is not None:
-        from ..imageio import read_image_linear
-
         image_path = resolve(spec.background.image)
         background = read_image_linear(image_path)
         if background.shape[:2] != (h, w):
@@ -125,31 +137,21 @@ def build_scene(spec: SceneSpec, base: Path, source: str) -> Scene:
 def _camera(spec: SceneSpec, resolve, source: str) -> Camera:
     c = spec.camera
     if c.calibration is not None:
-        from ..capture.calibration import read_calibration
-
         k, dist = read_calibration(resolve(c.calibration))
     else:
         i = c.intrinsics
-        k = np.array([[i.fx, 0.0, i.cx], [0.0, i.fy, i.cy], [0.0, 0.0, 1.0]])
+        k = intrinsic_matrix(i.fx, i.fy, i.cx, i.cy)
         dist = np.array(i.distortion, dtype=np.float64) if i.distortion else np.zeros(5)
         if dist.size not in (4, 5, 8, 12, 14):
             raise InputError(f"{source}: camera.intrinsics.distortion: needs 4, 5, 8, 12 or 14 values")
     if c.world_to_camera is not None:
-        pose = np.array(c.world_to_camera, dtype=np.float64)
-        r = pose[:3, :3]
-        if not np.allclose(r @ r.T, np.eye(3), atol=1e-4) or np.linalg.det(r) < 0 or \
-                not np.allclose(pose[3], [0, 0, 0, 1]):
-            raise InputError(f"{source}: camera.world_to_camera: must be a rigid motion [[R, t], [0, 0, 0, 1]]")
+        pose = rigid_pose(c.world_to_camera, f"{source}: camera.world_to_camera", _ROTATION_TOLERANCE)
     else:
         pose = _pose_from_marker(c.from_marker, k, dist, resolve, source)
     return Camera(c.width, c.height, k, dist, pose)
 
 
 def _pose_from_marker(spec: dict, k, dist, resolve, source: str) -> np.ndarray:
-    try:
-        from ..capture.marker import pose_from_marker
-    except ImportError:  # pragma: no cover
-        raise InputError(f"{source}: camera.from_marker: marker tracking is not available") from None
     unknown = set(spec) - {"image", "marker", "size_m"}
     if unknown:
         raise InputError(f"{source}: unknown key 'camera.from_marker.{sorted(unknown)[0]}'")
@@ -167,17 +169,11 @@ def _object(o: ObjectSpec, resolve, field: str, source: str) -> MeshInstance:
     uv = texture = None
     # "from_photo": a placeholder until registration (any positive value; see api.prepare).
     albedo = np.array(o.albedo if isinstance(o.albedo, tuple) else (0.8, 0.8, 0.8), dtype=np.float64)
-    if o.shape == "quad":
-        verts, faces = quad_mesh(*o.size)
-    elif o.shape == "box":
-        verts, faces = box_mesh(*o.size)
-    elif o.shape == "sphere":
-        import trimesh
-
-        sphere = trimesh.creation.icosphere(subdivisions=3, radius=o.size[0])
-        verts, faces = np.asarray(sphere.vertices), np.asarray(sphere.faces)
+    if o.shape is not None:
+        verts, faces = shape_mesh(o.shape, o.size)
     else:
-        verts, faces, uv, texture, mesh_albedo = _read_mesh(resolve(o.mesh), field, source)
+        mesh, verts, faces = read_mesh(resolve(o.mesh), f"{source}: {field}.mesh")
+        uv, texture, mesh_albedo = _mesh_appearance(mesh, len(verts))
         if o.albedo == "mesh":
             if texture is None and mesh_albedo is None:
                 raise InputError(f"{resolve(o.mesh)}: {field}.albedo = \"mesh\" but the mesh has no material colour "
@@ -186,35 +182,19 @@ def _object(o: ObjectSpec, resolve, field: str, source: str) -> MeshInstance:
                 albedo = mesh_albedo
         else:
             uv = texture = None
-    m = np.array(o.object_to_world, dtype=np.float64)
-    if abs(np.linalg.det(m[:3, :3])) < 1e-12:
-        raise InputError(f"{source}: {field}.object_to_world: matrix is singular")
+    m = object_transform(o.object_to_world, f"{source}: {field}.object_to_world")
     return MeshInstance(o.name or field, verts, faces, m, albedo, uv, texture)
 
 
-def _read_mesh(path: Path, field: str, source: str):
-    import trimesh
-
-    if not path.is_file():
-        raise InputError(f"{path}: {field}.mesh: file not found")
-    try:
-        loaded = trimesh.load(str(path), force="mesh", process=False)
-    except Exception as exc:
-        raise InputError(f"{path}: {field}.mesh: cannot read mesh ({exc})") from None
-    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise InputError(f"{path}: {field}.mesh: mesh is empty (no triangles)")
-    verts = np.asarray(loaded.vertices, dtype=np.float64)
-    if not np.all(np.isfinite(verts)):
-        raise InputError(f"{path}: {field}.mesh: vertices hold NaN or Inf")
+def _mesh_appearance(mesh, n_vertices: int):
+    """(uv, texture, albedo) of a loaded mesh's material, each None where it has none."""
     uv = texture = albedo = None
-    visual = loaded.visual
+    visual = mesh.visual
     material = getattr(visual, "material", None)
     if material is not None:
         image = getattr(material, "baseColorTexture", None) or getattr(material, "image", None)
         uv_attr = getattr(visual, "uv", None)
-        if image is not None and uv_attr is not None and len(uv_attr) == len(verts):
-            from ..imageio import srgb_to_linear
-
+        if image is not None and uv_attr is not None and len(uv_attr) == n_vertices:
             rgb = np.asarray(image.convert("RGB"), dtype=np.float32) / 255.0
             texture, uv = srgb_to_linear(rgb), np.asarray(uv_attr, dtype=np.float64)
         colour = getattr(material, "baseColorFactor", None)
@@ -223,29 +203,21 @@ def _read_mesh(path: Path, field: str, source: str):
         if colour is not None:
             c = np.asarray(colour, dtype=np.float64)[:3]
             albedo = c / 255.0 if c.max() > 1.0 else c
-    return verts, np.asarray(loaded.faces, dtype=np.int64), uv, texture, albedo
+    return uv, texture, albedo
 
 
 def _lights(spec, resolve, field: str, source: str):
     if spec.type == "directional":
-        return [DirectionalLight(_unit(spec.direction, f"{field}.direction", source), np.array(spec.irradiance))]
+        direction = unit_vector(spec.direction, f"{source}: {field}.direction")
+        return [DirectionalLight(direction, np.array(spec.irradiance))]
     if spec.type == "spot":
         if spec.inner_deg > spec.outer_deg:
             raise InputError(f"{source}: {field}.inner_deg: must not exceed outer_deg")
-        return [SpotLight(np.array(spec.position), _unit(spec.direction, f"{field}.direction", source),
+        return [SpotLight(np.array(spec.position), unit_vector(spec.direction, f"{source}: {field}.direction"),
                           np.array(spec.intensity), spec.inner_deg, spec.outer_deg)]
-    from ..capture.probe import lights_from_probe
-
     return lights_from_probe(resolve(spec.path), model=spec.model, lights=spec.lights, center=spec.center,
                              radius=spec.radius, rotate_deg=spec.rotate_deg, mirror=spec.mirror,
                              camera_to_world=None if spec.camera_to_world is None else np.array(spec.camera_to_world),
                              min_elevation_deg=spec.min_elevation_deg,
                              calibration=None if spec.calibration is None else resolve(spec.calibration))
 
-
-def _unit(v, field: str, source: str) -> np.ndarray:
-    d = np.asarray(v, dtype=np.float64)
-    n = float(np.linalg.norm(d))
-    if n < 1e-12:
-        raise InputError(f"{source}: {field}: must be a non-zero vector")
-    return d / n

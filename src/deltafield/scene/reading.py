@@ -1,0 +1,103 @@
+"""The steps both scene readers take alike: the TOML reader (:mod:`.loader`) and the
+gt-scene/1 JSON reader (:mod:`.gtjson`).
+
+Reading the scene file's text, turning its checked values into the arrays of
+:mod:`.model` (camera matrix, rigid pose, object transform, unit vector) and building
+the meshes (analytic shapes, mesh files). Every bad value is an :class:`InputError`
+whose message starts with ``where``, the caller's "file: field" prefix
+(``scene.toml: lights[0].direction``).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from ..errors import InputError
+from .shapes import box_mesh, quad_mesh
+
+
+def read_scene_text(path: Path) -> str:
+    """The scene file's text (UTF-8)."""
+    if not path.is_file():
+        raise InputError(f"{path}: scene file not found")
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read scene file ({exc})") from None
+
+
+def intrinsic_matrix(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
+    """The 3x3 pinhole matrix K."""
+    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]], dtype=np.float64)
+
+
+def rigid_pose(rows, where: str, atol: float) -> np.ndarray:
+    """A 4x4 ``[[R, t], [0, 0, 0, 1]]`` with R a rotation to within ``atol``."""
+    pose = np.array(rows, dtype=np.float64)
+    r = pose[:3, :3]
+    if not np.allclose(r @ r.T, np.eye(3), atol=atol) or np.linalg.det(r) < 0 or \
+            not np.allclose(pose[3], [0.0, 0.0, 0.0, 1.0]):
+        raise InputError(f"{where}: must be a rigid motion [[R, t], [0, 0, 0, 1]]")
+    return pose
+
+
+def object_transform(rows, where: str) -> np.ndarray:
+    """A 4x4 object-to-world matrix whose 3x3 part is invertible (scale and shear allowed)."""
+    m = np.array(rows, dtype=np.float64)
+    if abs(np.linalg.det(m[:3, :3])) < 1e-12:
+        raise InputError(f"{where}: matrix is singular")
+    return m
+
+
+def unit_vector(v, where: str) -> np.ndarray:
+    """``v`` normalised; it must be finite and non-zero."""
+    d = np.asarray(v, dtype=np.float64)
+    norm = float(np.linalg.norm(d))
+    if not math.isfinite(norm) or norm < 1e-12:
+        raise InputError(f"{where}: must be a non-zero vector")
+    return d / norm
+
+
+def shape_mesh(shape: str, size: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices, faces) of an analytic shape; ``size`` already checked (its count, > 0).
+
+    "quad": ``[sx, sz]``, "box": ``[sx, sy, sz]`` (see :mod:`.shapes`), "sphere":
+    ``[radius]`` (an icosphere, 3 subdivisions).
+    """
+    if shape == "quad":
+        return quad_mesh(*size)
+    if shape == "box":
+        return box_mesh(*size)
+    if shape == "sphere":
+        import trimesh
+
+        sphere = trimesh.creation.icosphere(subdivisions=3, radius=size[0])
+        return np.asarray(sphere.vertices), np.asarray(sphere.faces)
+    raise ValueError(f"unknown shape {shape!r}")
+
+
+def read_mesh(mesh_path: Path, where: str):
+    """``(mesh, vertices, faces)`` of a triangle mesh file: the trimesh object (for its
+    material), vertices (V, 3) float64 and faces (F, 3) int64.
+
+    ``process=False`` keeps the file's triangles as they are (no merging or dropping),
+    so that every renderer sees the very same faces.
+    """
+    import trimesh
+
+    if not mesh_path.is_file():
+        raise InputError(f"{where}: mesh file {mesh_path} not found")
+    try:
+        mesh = trimesh.load(str(mesh_path), force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many kinds for unreadable files
+        raise InputError(f"{where}: cannot read mesh {mesh_path} ({exc})") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise InputError(f"{where}: {mesh_path} holds no triangles")
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    if not np.all(np.isfinite(vertices)):
+        raise InputError(f"{where}: {mesh_path} has NaN or Inf vertices")
+    return mesh, vertices, np.asarray(mesh.faces, dtype=np.int64)
