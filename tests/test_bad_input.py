@@ -69,7 +69,7 @@ BASE: dict = {
     "settings": {"lpv_resolution": 8, "propagation_steps": 8, "rsm_resolution": 64},
 }
 
-OUTPUT_FILES = {"composite.png", "composite.exr", "delta.exr", "mask.png", "no_illumination.png", "dlpv.png",
+OUTPUT_FILES = {"composite.png", "composite.exr", "delta.exr", "mask.png", "no_illumination.png", "relit.png",
                 "delta_only.png", "volume.png", "timings.json"}
 
 

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from deltafield.cli import main
+from deltafield.methods import get_method, method_names
 
-FILES = ("composite.png", "composite.exr", "delta.exr", "mask.png", "no_illumination.png", "dlpv.png",
+FILES = ("composite.png", "composite.exr", "delta.exr", "mask.png", "no_illumination.png", "relit.png",
          "delta_only.png", "volume.png", "timings.json")
 
 
@@ -33,14 +34,20 @@ def test_demo_writes_every_file_with_content(tmp_path):
     assert diff[mask].max() == 0
 
 
-@pytest.mark.parametrize("method", ["dlpv_sm", "dr", "dir"])
+SMALL_SETTINGS = {"propagation_steps": "4", "dir_vpls": "16"}
+
+
+@pytest.mark.parametrize("method", [m for m in method_names() if m != "dlpv"])
 def test_every_method_writes_the_same_files(tmp_path, method):
     out = tmp_path / method
+    own = [arg for name, value in SMALL_SETTINGS.items() if name in get_method(method).settings
+           for arg in ("--" + name.replace("_", "-"), value)]
     assert main(["demo", "--out", str(out), "--rsm-resolution", "64", "--lpv-resolution", "8",
-                 "--propagation-steps", "4", "--method", method, "--dir-vpls", "16"]) == 0
+                 "--method", method, *own]) == 0
     assert sorted(p.name for p in out.iterdir()) == sorted(FILES)
     timings = json.loads((out / "timings.json").read_text())
-    assert timings["settings"]["method"] == method and timings["settings"]["dir_vpls"] == 16
+    assert timings["settings"]["method"] == method
+    assert timings["settings"]["dir_vpls"] == (16 if method == "dir" else 256)
     composite = cv2.imread(str(out / "composite.png")).astype(int)
     no_light = cv2.imread(str(out / "no_illumination.png")).astype(int)
     mask = cv2.imread(str(out / "mask.png"), cv2.IMREAD_GRAYSCALE) > 0

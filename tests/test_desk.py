@@ -12,13 +12,12 @@ import cv2
 import numpy as np
 import pytest
 
-from deltafield import api
+from deltafield.methods import open_renderer
 from deltafield.capture.registration import (
     albedo_from_photo,
     fit_light_scale,
     in_volume,
     irradiance_from_render,
-    real_surface_ids,
     register_renderer,
     scale_lights,
 )
@@ -50,7 +49,7 @@ def desk(gl_context):
     from deltafield.scene.loader import load_scene
 
     scene = load_scene(DESK_SCENE).with_settings(**SMALL)
-    renderer = api.prepare(scene, gl_context)  # not released: that would end the shared context
+    renderer = open_renderer(scene, gl_context)  # not released: that would end the shared context
     renderer.render_frame()
     return scene, renderer, renderer.images()
 
@@ -92,7 +91,7 @@ def test_desk_lights_are_registered_to_the_photo(desk):
     """The file's irradiances are the registration's result (on the desk inside the
     volume): fitting them again gives 1."""
     scene, renderer, _ = desk
-    ids, positions = real_surface_ids(renderer, with_positions=True)
+    ids, positions = renderer.real_surfaces()
     render = renderer.render_real_scene()
     near = (ids > 0) & in_volume(renderer, positions)
     assert near.sum() > 10_000
@@ -193,24 +192,24 @@ def test_scale_lights_multiplies_every_light():
 def test_register_renderer_scales_lights_and_estimates_albedo(gl_context):
     """On a GL render: a photo 1.7 x the render of the real scene gives a scale of 1.7;
     a second real mesh marked from_photo gets the albedo the photo implies."""
-    from deltafield.gpu.pipeline import DLPVRenderer
+    from deltafield.methods import open_renderer
     from deltafield.scene.demo import demo_scene
     from deltafield.scene.model import Settings
 
     scene = demo_scene(160, 120, Settings(lpv_resolution=8, propagation_steps=4, rsm_resolution=64))
-    renderer = DLPVRenderer(scene, gl_context)
+    renderer = open_renderer(scene, gl_context)
     assert len(scene.real) >= 2
     photo = 1.7 * renderer.render_real_scene()
-    ids = real_surface_ids(renderer)
+    ids, _ = renderer.real_surfaces()
     # Make mesh 2 look 0.5 x as bright as the model says on top of that.
     photo[ids == 2] *= 0.5
     wanted = np.clip(0.5 * np.asarray(scene.real[1].albedo_rgb), 0, 1)
     before = [np.array(light_irradiance(light)) for light in scene.lights]
     report = register_renderer(renderer, "scale", [1], photo=photo, region="all")
     assert report["light"]["scale"] == pytest.approx(1.7, rel=1e-3)
-    for light, old in zip(scene.lights, before):
+    for light, old in zip(renderer.scene.lights, before):
         assert np.allclose(light_irradiance(light), 1.7 * old, rtol=1e-3)
-    assert np.allclose(scene.real[1].albedo_rgb, wanted, rtol=1e-2, atol=1e-3)
+    assert np.allclose(renderer.scene.real[1].albedo_rgb, wanted, rtol=1e-2, atol=1e-3)
     assert np.allclose(renderer.real[1].albedo_rgb, wanted, rtol=1e-2, atol=1e-3)
     renderer.render_frame()  # still renders (no GL state left broken)
     with pytest.raises(InputError, match="known albedo"):

@@ -7,9 +7,14 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from deltafield.gpu.lpv import LPVGrid, SHVolumes
-from deltafield.gpu.passes.inject import InjectPass, ResolvePass
+from deltafield.gpu.lpv import Atlas, LPVGrid, SHVolumes
+from deltafield.gpu.passes.combine import CombinePass
+from deltafield.gpu.passes.compact import CompactPass
+from deltafield.gpu.passes.inject import InjectPass
 from deltafield.gpu.passes.propagate import PropagatePass
+from deltafield.gpu.passes.publish import PublishPass
+from deltafield.gpu.passes.resolve import ResolvePass
+from deltafield.methods.dlpv import propagate_delta
 from deltafield.oracle import lpv, sh
 from deltafield.scene.model import Settings
 
@@ -46,8 +51,22 @@ def _random_rsm(ctx, rng, n_side, ids):
 
 def _volume_from_atlas(ctx, atlas, textures):
     vol = SHVolumes(ctx, RES, 1, "test")
-    ResolvePass(ctx).run(atlas, textures, vol)
+    ResolvePass(ctx).run(atlas=atlas, triple=textures, volumes=vol)
     return vol
+
+
+def _inject_delta(ctx, atlas, grid, rho, mu, settings):
+    """The delta injection of one RSM pair, as the DLPV runs it: compaction, then injection."""
+    texel_list = CompactPass(ctx).make_list(rho.resolution, "test")
+    CompactPass(ctx).run(rsm_rho=rho, rsm_mu=mu, texel_list=texel_list)
+    InjectPass(ctx).run(rsm_rho=rho, rsm_mu=mu, texel_list=texel_list, grid=grid, settings=settings, atlas=atlas)
+
+
+def _propagate(ctx, vol, steps, **options):
+    """Propagation and publication, as the LPV of mu is built (test helper)."""
+    PropagatePass(ctx).run(volumes=vol, steps=steps, opacity=options.get("opacity"),
+                           occluded_fields=options.get("occluded_fields", 0))
+    PublishPass(ctx).run(unpropagated=None, volumes=vol)
 
 
 def _rel(a, b):
@@ -62,14 +81,13 @@ def test_delta_injection_matches_oracle(ctx, mode):
     ids_mu = np.where(rng.uniform(size=ids_rho.shape) < 0.5, ids_rho, rng.integers(0, 2, ids_rho.shape))
     rho_tex, rho = _random_rsm(ctx, rng, n_side, ids_rho)
     mu_tex, mu = _random_rsm(ctx, rng, n_side, ids_mu.astype(float))
-    settings = Settings(lpv_resolution=RES, vpl_offset_cells=0.0, direct_offset_cells=0.0, direct_injection=mode)
+    settings = Settings(lpv_resolution=RES, vpl_offset_cells=0.0, lookup_offset_cells=0.0, direct_injection=mode)
     grid = LPVGrid(ORIGIN, CELL, RES)
-    inject = InjectPass(ctx)
-    atlas = inject.make_atlas(RES, "test")
+    atlas = Atlas.make(ctx, RES, "test")
     atlas.clear()
-    inject.run(atlas, grid, rho_tex, mu_tex, settings, delta_mode=True)
-    got_all = _volume_from_atlas(ctx, atlas, atlas.delta_all).read_injected()
-    got_ind = _volume_from_atlas(ctx, atlas, atlas.delta_indirect).read_injected()
+    _inject_delta(ctx, atlas, grid, rho_tex, mu_tex, settings)
+    got_all = _volume_from_atlas(ctx, atlas, atlas.everything).read_injected()
+    got_ind = _volume_from_atlas(ctx, atlas, atlas.indirect).read_injected()
     want_all, want_ind = lpv.inject_rsm_pair(RES, ORIGIN, CELL, rho, mu, settings)
     assert np.abs(want_all).max() > 0 and np.abs(want_ind).max() > 0
     assert _rel(got_all, want_all) < 1e-4
@@ -78,7 +96,7 @@ def test_delta_injection_matches_oracle(ctx, mode):
 
 def test_injection_offsets_move_points_by_cells(ctx):
     """VPLs and direct light sit the set number of cells along the texel's normal."""
-    settings = Settings(lpv_resolution=RES, vpl_offset_cells=1.0, direct_offset_cells=1.0)
+    settings = Settings(lpv_resolution=RES, vpl_offset_cells=1.0, lookup_offset_cells=1.0)
     pos = ORIGIN + (np.array([[3, 3, 3]]) + 0.5) * CELL
     normal = np.array([[0.0, 1.0, 0.0]])
     rho = {"pos": pos, "id": np.array([2.0]), "normal": normal, "flux": np.ones((1, 3)), "flux_in": np.ones((1, 3))}
@@ -90,11 +108,10 @@ def test_injection_offsets_move_points_by_cells(ctx):
             return ctx.texture((1, 1), 4, rgba.astype("f4").tobytes(), dtype="f4")
         return FakeRSM(tex(d["pos"], d["id"]), tex(d["normal"]), tex(d["flux"]), tex(d["flux_in"]), 1)
 
-    inject = InjectPass(ctx)
-    atlas = inject.make_atlas(RES, "test")
+    atlas = Atlas.make(ctx, RES, "test")
     atlas.clear()
-    inject.run(atlas, LPVGrid(ORIGIN, CELL, RES), fake(rho), fake(mu), settings, delta_mode=True)
-    got = _volume_from_atlas(ctx, atlas, atlas.delta_all).read_injected()
+    _inject_delta(ctx, atlas, LPVGrid(ORIGIN, CELL, RES), fake(rho), fake(mu), settings)
+    got = _volume_from_atlas(ctx, atlas, atlas.everything).read_injected()
     want, _ = lpv.inject_rsm_pair(RES, ORIGIN, CELL, rho, mu, settings)
     occupied = {tuple(c) for c in np.argwhere(np.abs(want[..., 0, 0]) > 0)}
     # rho's VPL and direct light both land one cell above rho's texel: (z, y, x) = (3, 4, 3);
@@ -109,7 +126,7 @@ def test_propagation_matches_oracle(ctx, steps, count):
     fields = [rng.normal(size=(RES, RES, RES, 3, 4)) for _ in range(count)]
     vol = SHVolumes(ctx, RES, count, "test")
     vol.upload(fields)
-    PropagatePass(ctx).run(vol, steps)
+    _propagate(ctx, vol, steps)
     for index, v0 in enumerate(fields):
         want = lpv.propagate(v0, steps)
         assert _rel(vol.read_accum(index), want) < 1e-4
@@ -163,7 +180,7 @@ def test_occluded_propagation_matches_oracle(ctx):
     vol = SHVolumes(ctx, RES, 2, "test")
     vol.upload(fields)
     buf = ctx.buffer(opacity.astype("f4").tobytes())
-    PropagatePass(ctx).run(vol, 3, opacity=buf, occluded_fields=1)
+    _propagate(ctx, vol, 3, opacity=buf, occluded_fields=1)
     want0 = lpv.propagate(fields[0], 3, opacity)
     assert _rel(vol.read_accum(0), want0) < 1e-4
     assert _rel(vol.read_accum(1), lpv.propagate(fields[1], 3)) < 1e-4
@@ -179,23 +196,23 @@ def test_blocked_bounce_propagation_matches_oracle(ctx):
     bounce = rng.normal(size=(RES, RES, RES, 3, 4))
     opacity = rng.uniform(0.0, 1.0, size=(RES, RES, RES)) * (rng.uniform(size=(RES, RES, RES)) < 0.3)
     buf = ctx.buffer(opacity.astype("f4").tobytes())
-    prop = PropagatePass(ctx)
+    combine, prop = CombinePass(ctx), PropagatePass(ctx)
     mu = SHVolumes(ctx, RES, 1, "test_mu")
     mu.upload([bounce])
-    prop.run(mu, 3)
+    _propagate(ctx, mu, 3)
     vol = SHVolumes(ctx, RES, 2, "test")
     vol.upload(fields)
-    prop.run(vol, 3, opacity=buf, occluded_fields=1, blocked=mu)
+    propagate_delta(combine, prop, vol, 3, buf, blocked=mu)
     want0 = lpv.propagate(fields[0] + bounce, 3, opacity) - lpv.propagate(bounce, 3)
     assert _rel(vol.read_accum(0), want0) < 1e-4
     assert _rel(vol.read_accum(1), lpv.propagate(fields[1], 3)) < 1e-4
     assert _rel(mu.read_accum(0), lpv.propagate(bounce, 3)) < 1e-4
     # Without O the blocked light is nothing: the field is the plain propagation.
     vol.upload(fields)
-    prop.run(vol, 3, opacity=ctx.buffer(np.zeros_like(opacity, dtype="f4").tobytes()), occluded_fields=1, blocked=mu)
+    propagate_delta(combine, prop, vol, 3, ctx.buffer(np.zeros_like(opacity, dtype="f4").tobytes()), blocked=mu)
     assert _rel(vol.read_accum(0), lpv.propagate(fields[0], 3)) < 1e-4
     with pytest.raises(ValueError, match="one-field"):
-        prop.run(vol, 1, blocked=vol)
+        propagate_delta(combine, prop, vol, 1, None, blocked=vol)
 
 
 def test_opacity_of_a_box_is_its_surface_seen_from_random_directions():

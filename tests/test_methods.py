@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 from deltafield.errors import InputError
-from deltafield.gpu.pipeline import DLPVRenderer
-from deltafield.methods import make_renderer, prepare_renderer, release_renderer
+from deltafield.methods import all_methods, open_renderer
 from deltafield.methods.dir import (DIRRenderer, TexelPool, VPLSet, gather_numpy, sample_vpls,
                                     stratified_indices)
 from deltafield.scene.demo import demo_scene
@@ -27,27 +26,21 @@ def _tiny(**settings):
 
 
 def _gbuffer(renderer):
-    w, h = renderer.gbuffer.size
-
-    def read(tex):
-        return np.frombuffer(tex.read(), dtype=np.float32).reshape(h, w, 4)
-
-    return read(renderer.gbuffer.pos_id), read(renderer.gbuffer.normal), read(renderer.gbuffer.albedo)
+    return tuple(renderer.read(f"gbuffer.{name}") for name in ("pos_id", "normal", "albedo"))
 
 
-def test_factory_picks_the_renderer(ctx):
-    dir_renderer = make_renderer(_tiny(), ctx, vpls=8)
-    assert isinstance(dir_renderer, DIRRenderer) and dir_renderer.vpls == 8
-    other = make_renderer(_tiny(method="dr"), ctx)
-    assert type(other) is DLPVRenderer
-    release_renderer(dir_renderer)
-    release_renderer(other)
+def test_open_renderer_picks_the_registered_renderer(ctx):
+    for spec in all_methods():
+        with open_renderer(_tiny(method=spec.name), ctx) as renderer:
+            assert type(renderer) is spec.renderer and renderer.method == spec.name
+    with open_renderer(_tiny(dir_vpls=8), ctx) as renderer:
+        assert isinstance(renderer, DIRRenderer) and renderer.vpls == 8
 
 
 def test_vpl_count_is_checked(ctx):
     for bad in (0, 4097, 2.5):
         with pytest.raises(InputError, match="dir-vpls"):
-            DIRRenderer(_tiny(), ctx, vpls=bad)
+            DIRRenderer(_tiny(dir_vpls=bad), ctx)
 
 
 def test_stratified_sampling_is_deterministic_and_stratified():
@@ -80,11 +73,11 @@ def test_sampled_flux_sums_to_the_pool_when_every_texel_is_taken():
 
 
 def test_gather_matches_the_numpy_oracle(ctx):
-    renderer = DIRRenderer(_tiny(), ctx, vpls=4)
+    renderer = DIRRenderer(_tiny(dir_vpls=4), ctx)
     renderer.render_frame()
     assert len(renderer.delta_vpls) == 4 and len(renderer.object_vpls) == 4
     assert np.any(renderer.delta_vpls.flux < 0) and np.any(renderer.delta_vpls.flux > 0)
-    gathered = renderer.gathered_irradiance()
+    gathered = renderer.read("gathered_irradiance")
     pos_id, normal, albedo = _gbuffer(renderer)
     geometry = pos_id[..., 3] > 0
     synthetic = geometry & (albedo[..., 3] > 0.5)
@@ -97,17 +90,16 @@ def test_gather_matches_the_numpy_oracle(ctx):
     assert scale > 0
     assert np.max(np.abs(gathered - expected)) < 1e-4 * scale
     assert not np.any(gathered[~geometry])
-    release_renderer(renderer)
+    renderer.release()
 
 
 def test_dir_is_deterministic(ctx):
     images = []
     for _ in range(2):
-        renderer = DIRRenderer(_tiny(), ctx, vpls=16)
-        renderer.render_frame()
-        renderer.render_frame()
-        images.append(renderer.images().composite)
-        release_renderer(renderer)
+        with DIRRenderer(_tiny(dir_vpls=16), ctx) as renderer:
+            renderer.render_frame()
+            renderer.render_frame()
+            images.append(renderer.images().composite)
     assert np.array_equal(images[0], images[1])
     assert not np.array_equal(images[0], np.full_like(images[0], 0.5))
 
@@ -115,36 +107,34 @@ def test_dir_is_deterministic(ctx):
 def test_dir_without_object_gives_exactly_zero_delta(ctx):
     scene = _tiny()
     scene.synthetic = []
-    renderer = DIRRenderer(scene, ctx, vpls=64)
-    renderer.render_frame()
-    assert len(renderer.delta_vpls) == 0 and len(renderer.object_vpls) == 0
-    images = renderer.images()
+    with DIRRenderer(scene.with_settings(dir_vpls=64), ctx) as renderer:
+        renderer.render_frame()
+        assert len(renderer.delta_vpls) == 0 and len(renderer.object_vpls) == 0
+        images = renderer.images()
     assert np.array_equal(images.composite, images.background)
     assert np.array_equal(images.delta_only, images.background)
-    release_renderer(renderer)
 
 
 def test_dir_darkens_the_shadow_and_lights_the_object(ctx):
-    renderer = prepare_renderer(_tiny(), ctx, vpls=64)
+    renderer = open_renderer(_tiny(dir_vpls=64), ctx)
     renderer.render_frame()
-    gathered = renderer.gathered_irradiance()
+    gathered = renderer.read("gathered_irradiance")
     _, _, albedo = _gbuffer(renderer)
     assert gathered[albedo[..., 3] > 0.5].mean() > 0  # O's indirect light
     images = renderer.images()
     delta = images.composite - images.background
     assert delta[~images.mask].mean() < 0
-    release_renderer(renderer)
+    renderer.release()
 
 
 @pytest.mark.parametrize("method", ["dir", "dr", "dlpv"])
 def test_sequence_is_deterministic_and_its_flicker_is_the_mean_change(ctx, method):
-    from deltafield.commands.sequence_cmd import render_sequence
     from deltafield.evaluation.metrics import flicker
+    from deltafield.sequence import render_sequence
 
-    scene = _tiny(method=method)
-    options = {"vpls": 16} if method == "dir" else {}
-    a = render_sequence(scene, 6.0, 3, ctx, **options)
-    b = render_sequence(scene, 6.0, 3, ctx, **options)
+    scene = _tiny(method=method, dir_vpls=16)
+    a = render_sequence(scene, 6.0, 3, ctx)
+    b = render_sequence(scene, 6.0, 3, ctx)
     for x, y in zip(a["composites"], b["composites"]):
         assert np.array_equal(x, y)
     assert not np.array_equal(a["composites"][0], a["composites"][2])  # the light moved
@@ -155,24 +145,23 @@ def test_sequence_is_deterministic_and_its_flicker_is_the_mean_change(ctx, metho
     assert a["record"]["flicker"] == pytest.approx(expected, rel=1e-9)
     assert flicker(a["deltas"], real)["flicker"] == a["record"]["flicker"]
     # The first frame is the scene as given: a plain render.
-    renderer = prepare_renderer(_tiny(method=method), ctx, **options)
-    renderer.render_frame()
-    assert np.array_equal(renderer.images().composite, a["composites"][0])
-    release_renderer(renderer)
+    with open_renderer(scene, ctx) as renderer:
+        renderer.render_frame()
+        assert np.array_equal(renderer.images().composite, a["composites"][0])
     # No orbit: every frame the same, flicker exactly 0.
-    still = render_sequence(scene, 0.0, 2, ctx, **options)
+    still = render_sequence(scene, 0.0, 2, ctx)
     assert still["record"]["flicker"] == 0.0
 
 
 def test_sequence_bad_input(ctx):
-    from deltafield.commands.sequence_cmd import render_sequence
+    from deltafield.sequence import render_sequence
 
     with pytest.raises(InputError, match="--frames"):
         render_sequence(_tiny(), 10.0, 1, ctx)
 
 
 def test_orbit_turns_lights_about_the_vertical_axis():
-    from deltafield.commands.sequence_cmd import orbit_lights
+    from deltafield.sequence import orbit_lights
     from deltafield.scene.model import DirectionalLight, SpotLight
 
     d = DirectionalLight(np.array([1.0, -1.0, 0.0]) / np.sqrt(2), np.ones(3))
@@ -253,8 +242,9 @@ def test_sequence_against_a_path_traced_reference(tmp_path):
     import json
 
     from deltafield.commands import sequence_cmd
-    from deltafield.commands.sequence_cmd import reference_sequence
     from deltafield.evaluation.metrics import flicker
+    from deltafield.scene.loader import load_scene
+    from deltafield.sequence import reference_sequence
 
     (tmp_path / "scene.toml").write_text(TINY_TOML)
     parser = argparse.ArgumentParser()
@@ -266,7 +256,7 @@ def test_sequence_against_a_path_traced_reference(tmp_path):
     assert record["against_reference"] and record["reference_spp"] == 16 and record["reference_max_depth"] == 3
     assert 0 < record["flicker"] < 10 and record["flicker_no_reference"] > 0
     assert record["reference_mean_abs_change"] > 0  # the path-traced shadow moves too
-    scene = sequence_cmd.load_scene_any(tmp_path / "scene.toml")
+    scene = load_scene(tmp_path / "scene.toml")
     deltas, mask = reference_sequence(scene, 30.0, 3, 16)
     assert flicker(deltas, ~mask, deltas)["flicker"] == 0.0
     with pytest.raises(InputError, match="--reference-spp"):

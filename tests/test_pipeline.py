@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from deltafield.gpu import camera as cam
-from deltafield.gpu.pipeline import DLPVRenderer
+from deltafield.methods import open_renderer
 from deltafield.scene.demo import OBJECT_ALBEDO, demo_scene
 from deltafield.scene.model import Camera, MeshInstance, Settings, VolumeBounds
 from deltafield.scene.shapes import box_mesh
@@ -20,17 +20,16 @@ SMALL = Settings(lpv_resolution=16, propagation_steps=16, rsm_resolution=128)
 def _small_demo(**settings):
     scene = demo_scene(200, 150, dataclasses.replace(SMALL, **settings))
     # A grey "photo": the composite is clamped at zero, so the shadow needs light to remove.
+    scene.render_background = False
     scene.background_rgb = np.full(scene.background_rgb.shape, 0.5, np.float32)
     return scene
 
 
 def _frame(scene, ctx):
-    renderer = DLPVRenderer(scene, ctx)
+    renderer = open_renderer(scene, ctx)
     renderer.render_frame()
     images = renderer.images()
-    w, h = renderer.gbuffer.size
-    pos_id = np.frombuffer(renderer.gbuffer.pos_id.read(), dtype=np.float32).reshape(h, w, 4)
-    return renderer, images, pos_id
+    return renderer, images, renderer.read("gbuffer.pos_id")
 
 
 @pytest.mark.parametrize("blocked", [False, True])
@@ -40,7 +39,7 @@ def test_no_object_gives_exactly_zero_delta(ctx, blocked):
     scene.background_rgb = np.full(scene.background_rgb.shape, 0.25, np.float32)
     renderer, images, _ = _frame(scene, ctx)
     assert np.array_equal(images.composite, images.background)
-    assert not np.any(renderer.delta.read_published(0)) and not np.any(renderer.delta.read_published(1))
+    assert not np.any(renderer.read("delta_volume")) and not np.any(renderer.read("delta_indirect_volume"))
 
 
 @pytest.mark.parametrize("blocked", [False, True])
@@ -51,7 +50,7 @@ def test_object_outside_the_volume_gives_exactly_zero_delta(ctx, blocked):
     renderer, images, _ = _frame(scene, ctx)
     real = ~images.mask
     assert np.array_equal(images.composite[real], images.background[real])
-    assert not np.any(renderer.delta.read_published(0)) and not np.any(renderer.delta.read_published(1))
+    assert not np.any(renderer.read("delta_volume")) and not np.any(renderer.read("delta_indirect_volume"))
 
 
 def test_blocked_bounce_takes_light_from_the_real_surfaces_and_from_o(ctx):
@@ -266,9 +265,8 @@ def test_no_shadow_acne_on_the_lit_side_of_the_sphere(ctx, elevation_deg):
     travel = np.array([np.cos(e) * np.cos(azimuth), -np.sin(e), np.cos(e) * np.sin(azimuth)])
     scene.lights[0] = dataclasses.replace(light, direction_world=travel)
     renderer, images, pos_id = _frame(scene, ctx)
-    w, h = renderer.gbuffer.size
-    irradiance = np.frombuffer(renderer.direct_tex.read(), np.float32).reshape(h, w, 4)[..., :3].mean(axis=-1)
-    normal = np.frombuffer(renderer.gbuffer.normal.read(), np.float32).reshape(h, w, -1)[..., :3]
+    irradiance = renderer.read("direct_irradiance").mean(axis=-1)
+    normal = renderer.read("gbuffer.normal")[..., :3]
     cos_in = normal @ -travel
     sphere_id = len(scene.real) + 1
     lit = (pos_id[..., 3] == sphere_id) & (cos_in > 0.05)

@@ -82,7 +82,7 @@ def test_mesh_texture_orientation(ctx, tmp_path):
     import trimesh
     from PIL import Image
 
-    from deltafield.gpu.pipeline import DLPVRenderer
+    from deltafield.methods import open_renderer
     from deltafield.imageio import srgb_to_linear
     from deltafield.scene.demo import look_at_world_to_camera
     from deltafield.scene.loader import load_scene
@@ -119,9 +119,9 @@ rsm_resolution = 32
 lpv_resolution = 4
 """)
     scene = load_scene(tmp_path / "scene.toml")
-    renderer = DLPVRenderer(scene, ctx)
+    renderer = open_renderer(scene, ctx)
     renderer.render_frame()
-    albedo = np.frombuffer(renderer.gbuffer.albedo.read(), dtype=np.float32).reshape(64, 64, 4)[..., :3]
+    albedo = renderer.read("gbuffer.albedo")[..., :3]
     # The camera's "up" is world -z, so the image's top rows see z < 0: the texture's top.
     red, green = srgb_to_linear(np.array([1.0, 0.0, 0.0])), srgb_to_linear(np.array([0.0, 1.0, 0.0]))
     assert np.allclose(albedo[20, 32], red, atol=0.02) and np.allclose(albedo[44, 32], green, atol=0.02)

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from deltafield.gpu.pipeline import DLPVRenderer
+from deltafield.methods import open_renderer
 from deltafield.scene.gtjson import load_gt_scene
 
 ROOT = Path(__file__).resolve().parents[2] / "shared" / "validation"
@@ -25,7 +25,7 @@ def _run(ctx, name, **settings):
     if settings:
         scene = scene.with_settings(**settings)
     gt = np.load(ROOT / name / "gt.npz")
-    renderer = DLPVRenderer(scene, ctx)
+    renderer = open_renderer(scene, ctx)
     renderer.render_frame()
     return renderer, renderer.images(), gt
 

@@ -1,22 +1,23 @@
-"""Library entry points behind the commands: render a scene to files, benchmark."""
+"""Library entry points behind the commands: configure a scene, render it to
+the files of the command-line contract, benchmark it."""
 
 from __future__ import annotations
 
 import dataclasses
 import statistics
 
-
 from .errors import InputError
 from .gpu.context import create_context
-from .gpu.pipeline import STAGES, DLPVRenderer
-from .methods import prepare_renderer, release_renderer
+from .methods import STAGES, open_renderer
+from .methods.registry import methods_using, unused_settings
 from .outputs import frame_files, timings_record
 from .scene.model import Scene
 from .scene.schema import SettingsSpec
 
 
 def apply_overrides(scene: Scene, overrides: dict) -> Scene:
-    """Command-line setting overrides, validated by the same schema as the file."""
+    """Setting overrides (None: not given), validated by the same schema as the
+    file; a setting the (resulting) method does not read is an error."""
     overrides = {k: v for k, v in overrides.items() if v is not None}
     if not overrides:
         return scene
@@ -26,42 +27,32 @@ def apply_overrides(scene: Scene, overrides: dict) -> Scene:
     except Exception as exc:
         err = exc.errors()[0]  # type: ignore[attr-defined]
         field = ".".join(str(p) for p in err["loc"])
-        raise InputError(f"--{field.replace('_', '-')}: {err['msg']}") from None
+        message = err["msg"].removeprefix("Value error, ")
+        raise InputError(f"--{field.replace('_', '-')}: {message}" if field else message) from None
+    for name in unused_settings(spec.method, overrides):
+        users = methods_using(name)
+        raise InputError(f"--{name.replace('_', '-')}: only the {', '.join(users)} method{'s' * (len(users) > 1)} "
+                         f"read{'s' * (len(users) == 1)} it, not {spec.method}")
     return scene.with_settings(**spec.model_dump())
 
 
-def prepare(scene: Scene, ctx=None) -> DLPVRenderer:
-    """The renderer of ``scene.settings.method``, its photo in place (rendered
-    where the scene asks for it) and the lights registered to it if asked."""
-    renderer = prepare_renderer(scene, ctx)
-    renderer.registration = None
-    if scene.settings.light_registration != "off" or scene.albedo_from_photo:
-        from .capture.registration import register_renderer
-
-        renderer.registration = register_renderer(renderer, scene.settings.light_registration,
-                                                  scene.albedo_from_photo)
-    return renderer
-
-
 def render_files(scene: Scene, ctx=None) -> dict[str, bytes]:
-    renderer = prepare(scene, ctx)
-    try:
+    """One frame of the scene's method, as the files ``render`` writes."""
+    with open_renderer(scene, ctx) as renderer:
         stages = renderer.render_frame()
         images = renderer.images()
         extra = {"static_ms": {"lpv_mu": round(renderer.static_ms, 4)}}
         if renderer.registration is not None:
             extra["registration"] = renderer.registration
         record = timings_record(renderer.renderer, scene.settings, stages, extra)
-        return frame_files(scene, renderer.grid, images, record)
-    finally:
-        release_renderer(renderer)
+        return frame_files(renderer.scene, renderer.grid, images, record)
 
 
 def benchmark(scene: Scene, frames: int = 30, warmup: int = 3) -> dict:
+    """Median GPU milliseconds per stage over ``frames`` frames after ``warmup``."""
     if frames < 20:
         raise InputError(f"--frames: at least 20 frames are needed for a median, got {frames}")
-    renderer = prepare(scene, create_context())
-    try:
+    with open_renderer(scene, create_context()) as renderer:
         for _ in range(warmup):
             renderer.render_frame()
         runs = [renderer.render_frame() for _ in range(frames)]
@@ -73,5 +64,3 @@ def benchmark(scene: Scene, frames: int = 30, warmup: int = 3) -> dict:
         record["resolution"] = [scene.camera.width, scene.camera.height]
         record["static_ms"] = {"lpv_mu": round(renderer.static_ms, 4)}
         return record
-    finally:
-        release_renderer(renderer)

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 
-from .gpu.pipeline import FrameImages
+from .methods.base import FrameImages
 from .imageio import encode_exr, encode_png, srgb8
 from .scene.model import Scene
 
@@ -50,7 +50,7 @@ def frame_files(scene: Scene, grid, images: FrameImages, timings: dict) -> dict[
         "delta.exr": encode_exr(delta),
         "mask.png": encode_png(np.where(images.mask, 255, 0).astype(np.uint8)),
         "no_illumination.png": encode_png(srgb8(images.no_illumination)),
-        "dlpv.png": encode_png(srgb8(images.composite)),
+        "relit.png": encode_png(srgb8(images.composite)),
         "delta_only.png": encode_png(srgb8(images.delta_only)),
         "volume.png": encode_png(volume_overlay(scene, grid, images.composite, images.volume_dc)),
         "timings.json": (json.dumps(timings, indent=2) + "\n").encode(),

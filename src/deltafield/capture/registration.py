@@ -31,7 +31,8 @@ product is): register the lights against meshes whose albedo is known, then deri
 the albedo of the others (:func:`register_renderer` does exactly that order).
 
 The render is the renderer's ``render_real_scene()``: the real scene alone, lit
-directly with shadow maps (no indirect light), in the photo's pixel grid.
+directly with shadow maps (no indirect light), in the photo's pixel grid; which
+real mesh each pixel shows comes from its ``real_surfaces()``.
 """
 
 from __future__ import annotations
@@ -247,37 +248,6 @@ def albedo_from_photo(photo, irradiance, mask, ids=None, per: str = "mesh", *, r
 
 # -- with a renderer -------------------------------------------------------------
 
-def real_surface_ids(renderer, with_positions: bool = False):
-    """(H, W) int in the photo's pixel grid: 1..R = which real mesh (``scene.real``
-    order + 1) the pixel shows with O absent, 0 = none. Reads a G-buffer of the real
-    scene alone, mapped through the lens model like the composite does. With
-    ``with_positions``, also returns the (H, W, 3) world positions (0 where none)."""
-    from ..gpu import camera as cam
-
-    p = renderer.passes
-    gbuffer_mu = p["gbuffer"].make_targets(renderer.gbuffer.size, "mu_ids")
-    try:
-        p["gbuffer"].run(gbuffer_mu, renderer.real, renderer.clip_from_world, renderer.scene.camera.centre_world)
-        w, h = gbuffer_mu.size
-        pos_id = np.frombuffer(gbuffer_mu.pos_id.read(), dtype=np.float32).reshape(h, w, 4)
-    finally:
-        # Never leave a released framebuffer bound (later passes would fail).
-        renderer.out_fbo.use()
-        gbuffer_mu.release()
-    remap = cam.undistort_remap(renderer.scene.camera)
-    i = np.floor(remap[..., 0] + 0.5).astype(np.int64)
-    j = np.floor(remap[..., 1] + 0.5).astype(np.int64)
-    inside = (i >= 0) & (i < w) & (j >= 0) & (j < h)
-    ids = np.zeros(remap.shape[:2], dtype=np.int64)
-    ids[inside] = np.rint(pos_id[j[inside], i[inside], 3]).astype(np.int64)
-    if not with_positions:
-        return ids
-    positions = np.zeros(remap.shape[:2] + (3,), dtype=np.float64)
-    positions[inside] = pos_id[j[inside], i[inside], :3]
-    positions[ids == 0] = 0.0
-    return ids, positions
-
-
 def in_volume(renderer, positions) -> np.ndarray:
     """(H, W) bool: world positions inside the renderer's light volume (where the delta lives)."""
     lo = np.asarray(renderer.grid.origin_world, dtype=np.float64)
@@ -303,8 +273,9 @@ def register_renderer(renderer, light_registration: str = "off", albedo_from_pho
     applied (falling back to the whole view when fewer than ``MIN_REGION_PIXELS`` are
     usable there); "all" on every real pixel.
 
-    The lights and albedos are changed on the renderer's scene and GPU meshes, and
-    the static LPV of mu is rebuilt. Returns a report (JSON-ready).
+    The lights and albedos are changed through the renderer's interface
+    (``set_real_albedos``, ``set_lights``), which rebuilds what depends on them.
+    Returns a report (JSON-ready).
     """
     if light_registration not in MODES:
         raise InputError(f"light_registration must be one of {', '.join(MODES)}, got {light_registration!r}")
@@ -323,7 +294,7 @@ def register_renderer(renderer, light_registration: str = "off", albedo_from_pho
         return report
     photo = np.asarray(scene.background_rgb if photo is None else photo, dtype=np.float64)
     render = np.asarray(renderer.render_real_scene(), dtype=np.float64)
-    ids, positions = real_surface_ids(renderer, with_positions=True)
+    ids, positions = renderer.real_surfaces()
     if region == "volume":
         inside = in_volume(renderer, positions)
         if int(usable_pixels(photo, render, (ids > 0) & inside).sum()) >= MIN_REGION_PIXELS:
@@ -348,20 +319,16 @@ def register_renderer(renderer, light_registration: str = "off", albedo_from_pho
         wanted = np.isin(ids, [i + 1 for i in from_photo])
         estimate = albedo_from_photo(photo, irradiance, wanted, ids, "mesh", **fit_options)
         report["albedo"] = {}
+        albedos = {}
         for i in from_photo:
             name = scene.real[i].name
             if i + 1 not in estimate.per_mesh:
                 raise InputError(f"real object '{name}': albedo = \"from_photo\" but none of its pixels is lit "
                                  "and unsaturated in view")
-            albedo = estimate.per_mesh[i + 1]
-            # A new list: Scene.with_settings copies share the old one.
-            scene.real = [dataclasses.replace(m, albedo_rgb=albedo) if k == i else m
-                          for k, m in enumerate(scene.real)]
-            renderer.real[i].albedo_rgb = albedo
-            report["albedo"][name] = {"albedo": [round(float(c), 6) for c in albedo],
+            albedos[i] = estimate.per_mesh[i + 1]
+            report["albedo"][name] = {"albedo": [round(float(c), 6) for c in albedos[i]],
                                       "pixels": estimate.pixels[i + 1], "clamped": estimate.clamped[i + 1]}
+        renderer.set_real_albedos(albedos)
     if light_registration != "off":
-        scene.lights = scale_lights(scene.lights, rgb_scale)
-    # The regular LPV of mu depends on the lights and the real albedos: rebuild it.
-    renderer.static_ms = renderer.rebuild_static()
+        renderer.set_lights(scale_lights(scene.lights, rgb_scale))
     return report

@@ -1,1 +1,5 @@
-"""Command-line subcommands: each module has add_arguments(parser) and run(args) -> exit code."""
+"""Command-line subcommands, one module each (``<name>_cmd.py``) with ``HELP``,
+``add_arguments(parser)`` and ``run(args) -> exit code``; they parse and print,
+the work is in the library. ``COMMANDS`` is their order in ``--help``."""
+
+COMMANDS = ("demo", "render", "bench", "probe", "track", "reference", "compare", "sequence")

@@ -17,6 +17,9 @@ import json
 import math
 
 
+HELP = "score a render against a reference (relative delta error, shadow/bleeding agreement, PSNR)"
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("reference", metavar="REFERENCE_DIR", help="reference folder (composite.exr, delta.exr, "
                         "mask.png, mu.exr, rho.exr)")

@@ -30,6 +30,9 @@ from ..imageio import encode_png, write_files_atomically
 FORMAT = "deltafield-probe-lights/1"
 
 
+HELP = "fisheye or lat-long HDR probe -> directional lights"
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("probe", metavar="PROBE", help="probe image: Radiance .hdr or OpenEXR (8-bit images are accepted with a warning)")
     parser.add_argument(

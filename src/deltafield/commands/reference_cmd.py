@@ -30,6 +30,9 @@ from ..imageio import write_files_atomically
 from ..reference.mitsuba_scene import DEFAULT_MAX_DEPTH
 
 
+HELP = "path-traced reference of a scene (Mitsuba 3)"
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scene", metavar="SCENE", help="scene.json (gt-scene/1) or a TOML scene file")
     parser.add_argument("--spp", metavar="N", type=int, required=True, help="samples per pixel (> 0)")
@@ -55,27 +58,22 @@ def load_any_scene(path: str | Path, want_photo: bool):
     scene.json without gt.npz beside it, a TOML scene whose photo is a render of its real
     scene): the caller then uses the path-traced mu.
     """
+    from ..scene.loader import load_scene
+
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: scene file not found")
     suffix = path.suffix.lower()
     if suffix == ".json":
-        from ..scene.gtjson import load_gt_scene
-
         photo_missing = want_photo and not (path.parent / "gt.npz").is_file()
         if photo_missing:
             print(
                 f"deltafield: notice: no gt.npz beside {path}; the background is the path-traced mu",
                 file=sys.stderr,
             )
-        scene = load_gt_scene(path, background="mu" if want_photo and not photo_missing else None)
+        scene = load_scene(path, background="mu" if want_photo and not photo_missing else None)
         return scene, photo_missing
     if suffix == ".toml":
-        # Imported here: the TOML loader is optional for this command.
-        try:
-            from ..scene.loader import load_scene
-        except ImportError as exc:
-            raise InputError(f"{path}: TOML scenes cannot be read by this build ({exc})") from None
         scene = load_scene(path)
         # ``[background] render_real_scene = true``: the photo is a render of the real scene
         # alone, which for the reference is its own path-traced mu.

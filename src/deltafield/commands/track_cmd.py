@@ -23,6 +23,9 @@ from ..capture.marker import draw_overlay, pose_from_marker, read_photo
 from ..imageio import encode_png, write_files_atomically
 
 
+HELP = "camera pose from a marker in a photo"
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("image", metavar="IMAGE", help="photo showing the marker (8-bit PNG/JPEG)")
     parser.add_argument(

@@ -56,6 +56,25 @@ def activate(ctx) -> None:
     ctx.__enter__()
 
 
+def park(ctx) -> None:
+    """Bind a framebuffer the context owns. Whoever deletes a framebuffer (a
+    renderer's release, a temporary target) parks first: moderngl re-binds the
+    current framebuffer after making a new one, and re-binding a deleted one
+    raises GL_INVALID_OPERATION at the next GL call."""
+    extra = shared_objects(ctx)
+    if "parking_fbo" not in extra:
+        extra["parking_fbo"] = ctx.framebuffer(color_attachments=[ctx.texture((1, 1), 4)])
+    extra["parking_fbo"].use()
+
+
+def shared_objects(ctx) -> dict:
+    """Objects made once per context and shared by every renderer on it
+    (compiled passes, the parking framebuffer)."""
+    if not isinstance(ctx.extra, dict):
+        ctx.extra = {}
+    return ctx.extra
+
+
 def renderer_string(ctx) -> str:
     return f"{ctx.info['GL_RENDERER']} ({ctx.info['GL_VERSION']})"
 

@@ -77,3 +77,35 @@ def spot_view(light: SpotLight, scene_lo, scene_hi, box_lo, box_hi, res: int) ->
     box_centre = 0.5 * (np.asarray(box_lo) + np.asarray(box_hi))
     distance = float(np.linalg.norm(box_centre - pos))
     return LightView(proj @ view, basis, 0.0, 2.0 * tan_half / res, 2.0 * tan_half / res * distance)
+
+
+def light_view(light, grid_lo, grid_hi, scene_lo, scene_hi, res: int) -> LightView:
+    """The view of either light kind: the volume box ``grid_lo..grid_hi`` is
+    where the delta lives, ``scene_lo..scene_hi`` holds every occluder."""
+    if isinstance(light, DirectionalLight):
+        return directional_view(light, grid_lo, grid_hi, scene_lo, scene_hi, res)
+    return spot_view(light, scene_lo, scene_hi, grid_lo, grid_hi, res)
+
+
+def unit(v) -> tuple[float, float, float]:
+    v = np.asarray(v, dtype=np.float64)
+    return tuple(v / np.linalg.norm(v))
+
+
+def set_light_uniforms(prog, light) -> None:
+    """The uniforms of common/light.glsl for one light (those the program uses)."""
+    values = {"u_light_dir_world": unit(light.direction_world)}
+    if isinstance(light, DirectionalLight):
+        values.update(u_light_kind=0, u_light_rgb=tuple(float(c) for c in light.irradiance_w_m2))
+    elif isinstance(light, SpotLight):
+        values.update(u_light_kind=1, u_light_rgb=tuple(float(c) for c in light.intensity_w_sr),
+                      u_light_pos_world=tuple(float(c) for c in light.position_world),
+                      u_cos_inner=float(np.cos(np.radians(light.inner_deg))),
+                      u_cos_outer=float(np.cos(np.radians(light.outer_deg))),
+                      u_inner_rad=float(np.radians(light.inner_deg)),
+                      u_outer_rad=float(np.radians(light.outer_deg)))
+    else:  # pragma: no cover - the loaders make only these two
+        raise TypeError(f"unsupported light {type(light).__name__}")
+    for name, value in values.items():
+        if name in prog:
+            prog[name].value = value

@@ -75,6 +75,46 @@ def atlas_layout(resolution: int) -> tuple[tuple[int, int], tuple[int, int]]:
     return (tiles_x, tiles_y), (tiles_x * resolution, tiles_y * resolution)
 
 
+@dataclass
+class Atlas:
+    """The volume's z slices tiled in 2D, six rgba32f textures: the whole
+    injected field (r, g, b) and its indirect part (r, g, b). Injection splats
+    into it by blending (a rasteriser sums in a fixed order; compute atomics
+    on floats would not)."""
+
+    textures: list  # all_r, all_g, all_b, ind_r, ind_g, ind_b
+    fbo: object
+    tiles: tuple[int, int]
+    size: tuple[int, int]
+
+    @staticmethod
+    def make(ctx, resolution: int, label: str) -> "Atlas":
+        import moderngl
+
+        tiles, size = atlas_layout(resolution)
+        texs = [ctx.texture(size, 4, dtype="f4") for _ in range(6)]
+        for name, tex in zip(("all_r", "all_g", "all_b", "ind_r", "ind_g", "ind_b"), texs):
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            tex.label = f"{label}.{name}"
+        return Atlas(texs, ctx.framebuffer(color_attachments=texs), tiles, size)
+
+    @property
+    def everything(self):
+        return self.textures[0:3]
+
+    @property
+    def indirect(self):
+        return self.textures[3:6]
+
+    def clear(self) -> None:
+        self.fbo.clear(0.0, 0.0, 0.0, 0.0)
+
+    def release(self) -> None:
+        self.fbo.release()
+        for t in self.textures:
+            t.release()
+
+
 class SHVolumes:
     """``count`` SH fields on the GPU, RGB x 4 coefficients per cell, propagated
     together: shader-storage buffers (cell-major: [z][y][x][volume][rgb] vec4)
@@ -87,7 +127,7 @@ class SHVolumes:
 
     def __init__(self, ctx, resolution: int, count: int, label: str, outputs: int | None = None):
         """``outputs``: texture triples to publish into (default one per field; more
-        when fields are published twice, see PropagatePass.run)."""
+        when a field is published twice, see PublishPass)."""
         import moderngl
 
         self.resolution = resolution

@@ -54,28 +54,19 @@ def _explain(error: Exception, origins: dict[str, list[tuple[str, int]]]) -> str
     return "\n".join(out)
 
 
-def program(ctx, stem: str, stages: tuple[str, ...], defines: dict[str, object] | None = None):
-    """Compile ``passes/<stem>.<stage>.glsl`` for each stage ('vert', 'frag', 'comp')."""
+def program(ctx, stem: str, stages: tuple[str, ...], defines: dict[str, object] | None = None,
+            vertex: str | None = None):
+    """Compile ``passes/<stem>.<stage>.glsl`` for each stage ('vert', 'frag',
+    'comp'); ``vertex`` names a vertex stage shared by several passes
+    (``passes/<vertex>.vert.glsl``: "fullscreen", "mesh")."""
     sources: dict[str, str] = {}
     origins: dict[str, list[tuple[str, int]]] = {}
     for stage in stages:
-        src, origin = expand(f"passes/{stem}.{stage}.glsl", defines)
-        sources[stage] = src
-        origins[stage] = origin
+        path_stem = vertex if stage == "vert" and vertex else stem
+        sources[stage], origins[stage] = expand(f"passes/{path_stem}.{stage}.glsl", defines)
     try:
         if stages == ("comp",):
             return ctx.compute_shader(sources["comp"])
         return ctx.program(vertex_shader=sources["vert"], fragment_shader=sources.get("frag"))
     except Exception as exc:
         raise RuntimeError(f"shader {stem} failed to compile:\n{_explain(exc, origins)}") from None
-
-
-def fullscreen_program(ctx, stem: str, defines: dict[str, object] | None = None):
-    """A full-screen pass: the shared ``fullscreen.vert.glsl`` with ``<stem>.frag.glsl``."""
-    vert, vert_origin = expand("passes/fullscreen.vert.glsl", defines)
-    frag, frag_origin = expand(f"passes/{stem}.frag.glsl", defines)
-    try:
-        return ctx.program(vertex_shader=vert, fragment_shader=frag)
-    except Exception as exc:
-        raise RuntimeError(f"shader {stem} failed to compile:\n"
-                           f"{_explain(exc, {'vert': vert_origin, 'frag': frag_origin})}") from None

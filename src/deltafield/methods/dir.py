@@ -8,7 +8,7 @@ One frame:
                 maps, as ``dr``); read the two RSMs back to the CPU
     sample      N VPLs by flux, stratified, fixed seed (CPU, NumPy)
     gather      per pixel, sum of the VPLs (GPU, dir_gather.frag.glsl)
-    composite   the DLPV composite in its ``dr`` mode: real surfaces get
+    composite   ``dr``'s composite: real surfaces get
                 background + albedo * (E_rho - E_mu + E_vpl) / pi, O gets
                 albedo / pi * (E_direct + E_vpl)
 
@@ -53,13 +53,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..gpu.context import check_gl_error
 from ..gpu.passes.dir_gather import VPL_FLOATS, DIRGatherPass
-from ..gpu.pipeline import STAGES, DLPVRenderer, FrameImages, in_context
-from ..gpu.timing import StageTimer
-from ..scene.model import DirectionalLight, Scene
+from ..scene.model import DirectionalLight
+from .base import STAGES, read_rgb
+from .dr import DRRenderer
+from .registry import register
 
-DEFAULT_VPLS = 256
 MAX_VPLS = 4096
 SEED = 20100916  # fixed: the same frame always gets the same VPLs
 # Footprint of a texel on a surface grazed by the light: A_t / max(cos_in, this).
@@ -114,8 +113,9 @@ class TexelPool:
 
 
 def vpl_count(settings) -> int:
-    """``settings.dir_vpls`` (default 256), checked against 1..4096."""
-    n = getattr(settings, "dir_vpls", DEFAULT_VPLS)
+    """``settings.dir_vpls``, checked against 1..4096 (settings made in code
+    bypass the scene schema)."""
+    n = settings.dir_vpls
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= int(n) <= MAX_VPLS:
         raise InputError(f"--dir-vpls: must be an integer in 1..{MAX_VPLS}, got {n!r}")
     return int(n)
@@ -203,149 +203,85 @@ def rsm_pools(rsm_rho, rsm_mu, light, view, want_object_pool: bool) -> tuple[Tex
     return delta, obj
 
 
-class DIRRenderer(DLPVRenderer):
-    """DIR with the DLPV renderer's G-buffer, RSMs, shadow-mapped direct terms
-    and composite (in its ``dr`` mode, the gathered light added to the direct
-    irradiance). ``vpls`` overrides ``settings.dir_vpls``."""
+@register("dir", settings=("dir_vpls",),
+          help="differential instant radiosity (Knecht et al. 2010): dr's shadows plus dir_vpls VPLs "
+               "sampled from the RSMs, gathered per pixel without VPL visibility")
+class DIRRenderer(DRRenderer):
+    """``dr``'s G-buffer, RSMs, shadow-mapped direct terms and composite, with
+    the gathered VPL light added to the direct irradiance."""
 
-    def __init__(self, scene: Scene, ctx=None, vpls: int | None = None, seed: int = SEED):
-        self.vpls = vpl_count(scene.settings) if vpls is None else vpl_count(_Count(vpls))
-        self.seed = seed
-        # The base class builds no volume of mu for "dr"; the composite runs in
-        # its "dr" mode (direct delta from shadow maps, O lit by E_direct).
-        super().__init__(scene.with_settings(method="dr"), ctx)
-        self.scene = scene
-        self._composite_settings = dataclasses.replace(scene.settings, method="dr")
-        if "dir_gather" not in self.passes:  # the passes are shared by the context's renderers
-            self.passes["dir_gather"] = DIRGatherPass(self.ctx)
-        self.vpl_buffer = self.passes["dir_gather"].make_buffer(MAX_VPLS)
-        self.gather_tex, self.gather_fbo_direct, self.gather_fbo = self.passes["dir_gather"].make_target(
+    def __init__(self, scene, ctx=None):
+        vpl_count(scene.settings)  # before any GL object exists
+        super().__init__(scene, ctx)
+
+    def set_up_method(self) -> None:
+        self.vpls = vpl_count(self.scene.settings)
+        self.gather_pass = DIRGatherPass.shared(self.ctx)
+        self.vpl_buffer = self.gather_pass.make_buffer(MAX_VPLS)
+        self.gather_tex, self.gather_fbo_direct, self.gather_fbo = self.gather_pass.make_targets(
             self.gbuffer.size, self.direct_tex)
         self.delta_vpls = VPLSet.empty()
         self.object_vpls = VPLSet.empty()
-        self.last_detail: dict[str, float] = {}
-        check_gl_error(self.ctx, "dir set-up")
+        self._pools: list[tuple[TexelPool, TexelPool]] = []
 
-    def rebuild_static(self) -> float:
-        """DIR keeps nothing between frames (no LPV of mu)."""
-        return 0.0
-
-    # -- per frame ------------------------------------------------------------
-    @in_context
     def sample(self, pools: list[tuple[TexelPool, TexelPool]]) -> None:
+        """The frame's two VPL sets from the lights' texel pools, uploaded."""
         delta = TexelPool.concat([d for d, _ in pools])
         obj = TexelPool.concat([o for _, o in pools])
-        self.delta_vpls = sample_vpls(delta, self.vpls, self.seed)
-        self.object_vpls = sample_vpls(obj, self.vpls, self.seed + 1) if self.synthetic else VPLSet.empty()
+        self.delta_vpls = sample_vpls(delta, self.vpls, SEED)
+        self.object_vpls = sample_vpls(obj, self.vpls, SEED + 1) if self.synthetic else VPLSet.empty()
         data = np.concatenate([self.delta_vpls.packed(), self.object_vpls.packed()])
         if len(data):
             self.vpl_buffer.write(np.ascontiguousarray(data).tobytes())
 
-    def _lights_and_vpls(self, gbuffer, stage, wall) -> None:
-        p, ctx = self.passes, self.ctx
-        pools = []
-        for index, (light, view) in enumerate(zip(self.scene.lights, self.views)):
-            with stage("rsm"):
-                p["rsm"].run(self.rsm_rho, self.real + self.synthetic, light, view)
-                p["rsm"].run(self.rsm_mu, self.real, light, view)
-            with stage("composite"):
-                p["shade"].run(self.direct_fbo, gbuffer, light, self.rsm_rho.depth, view, clear=index == 0)
-                p["shade"].run(self.direct_mu_fbo, gbuffer, light, self.rsm_mu.depth, view, clear=index == 0)
-            if wall is not None:
-                ctx.finish()
-                start = time.perf_counter()
-            pools.append(rsm_pools(self.rsm_rho, self.rsm_mu, light, view, bool(self.synthetic)))
-            if wall is not None:
-                wall["readback"] += (time.perf_counter() - start) * 1e3
-        if not self.scene.lights:
-            self.direct_fbo.clear(0.0, 0.0, 0.0, 0.0)
-            self.direct_mu_fbo.clear(0.0, 0.0, 0.0, 0.0)
+    # -- per frame ------------------------------------------------------------
+    def begin_frame(self, stage) -> None:
+        self._pools = []
+        self.detail = {"readback_ms": 0.0, "sampling_ms": 0.0}
+
+    def light_passes(self, stage, index, light, view) -> None:
+        super().light_passes(stage, index, light, view)
+        # The read-back is CPU work: the wall clock, counted in "inject".
+        self.ctx.finish()
         start = time.perf_counter()
-        self.sample(pools)
-        if wall is not None:
-            ctx.finish()
-            wall["sampling"] += (time.perf_counter() - start) * 1e3
+        self._pools.append(rsm_pools(self.rsm_rho, self.rsm_mu, light, view, bool(self.synthetic)))
+        self.detail["readback_ms"] += (time.perf_counter() - start) * 1e3
 
-    @in_context
-    def render_frame(self) -> dict[str, float]:
-        """Render one composite; returns milliseconds per stage (GPU timer
-        queries; the VPL read-back and sampling, by the wall clock, in ``inject``)."""
-        p, ctx = self.passes, self.ctx
-        stage = StageTimer(ctx)
-
-        wall = {"readback": 0.0, "sampling": 0.0}
-        with stage("gbuffer"):
-            p["gbuffer"].run(self.gbuffer, self.real + self.synthetic, self.clip_from_world,
-                             self.scene.camera.centre_world)
-        self._lights_and_vpls(self.gbuffer, stage, wall)
+    def end_lights(self, stage) -> None:
+        start = time.perf_counter()
+        self.sample(self._pools)
+        self.ctx.finish()
+        self.detail["sampling_ms"] += (time.perf_counter() - start) * 1e3
         with stage("gather"):
-            self._gather(self.gbuffer)
-        with stage("composite"):
-            self._composite("composite", self.gbuffer)
-        # The gather is DIR's composite work: timings.json keeps the pipeline's stages.
+            self.gather(self.gbuffer)
+
+    def fold_stages(self, stage) -> dict[str, float]:
+        # The gather is DIR's composite work: timings.json keeps the common stages.
         timings = stage.milliseconds(STAGES + ("gather",))
         gather_ms = timings.pop("gather")
         timings["composite"] += gather_ms
-        timings["inject"] += wall["readback"] + wall["sampling"]
-        self.last_detail = {"readback_ms": wall["readback"], "sampling_ms": wall["sampling"],
-                            "gather_ms": gather_ms, "delta_vpls": len(self.delta_vpls),
-                            "object_vpls": len(self.object_vpls)}
-        check_gl_error(ctx, "dir frame")
+        timings["inject"] += self.detail["readback_ms"] + self.detail["sampling_ms"]
+        self.detail.update(gather_ms=gather_ms, delta_vpls=len(self.delta_vpls), object_vpls=len(self.object_vpls))
         return timings
 
-    def _gather(self, gbuffer) -> None:
-        self.passes["dir_gather"].run(self.gather_fbo_direct, self.gather_fbo, gbuffer, self.vpl_buffer,
-                                      len(self.delta_vpls), len(self.object_vpls))
+    def gather(self, gbuffer) -> None:
+        self.gather_pass.run(gbuffer=gbuffer, vpl_buffer=self.vpl_buffer, irradiance=self.gather_fbo_direct,
+                             gather=self.gather_fbo, delta_count=len(self.delta_vpls),
+                             object_count=len(self.object_vpls))
 
-    def _composite(self, mode, gbuffer) -> None:
-        self.passes["composite"].run(self.out_fbo, mode, self.background, gbuffer, self.direct_tex,
-                                     self.direct_mu_tex, self.remap, self.grid, self.delta, self.lpv_mu,
-                                     self._composite_settings)
-        self._park()
+    def relight_real_scene(self, gbuffer_mu) -> None:
+        # Direct terms and the gather at the surfaces O hid (the frame's VPLs).
+        super().relight_real_scene(gbuffer_mu)
+        self.gather(gbuffer_mu)
 
-    @in_context
-    def gathered_irradiance(self) -> np.ndarray:
-        """(H, W, 3) the last gather, in the G-buffer's grid: after render_frame
-        the frame's; after images() the delta-only panel's (real surfaces only)."""
-        w, h = self.gather_tex.size
-        return np.frombuffer(self.gather_tex.read(), dtype=np.float32).reshape(h, w, 4)[:, :, :3].copy()
+    def readable(self) -> dict:
+        # The last gather, in the G-buffer's grid: after render_frame the frame's;
+        # after images() the delta-only panel's (real surfaces only).
+        return super().readable() | {"gathered_irradiance": lambda: read_rgb(self.gather_tex)}
 
-    @in_context
-    def images(self) -> FrameImages:
-        """As DLPVRenderer.images; the delta-only panel re-shades the real
-        surfaces O hides (direct terms and the gather at the G-buffer of mu)."""
-        composite = self._read_output()
-        self._composite("no_illumination", self.gbuffer)
-        no_illumination = self._read_output()
-        mask = self._mask()
-        p = self.passes
-        gbuffer_mu = p["gbuffer"].make_targets(self.gbuffer.size, "mu")
-        p["gbuffer"].run(gbuffer_mu, self.real, self.clip_from_world, self.scene.camera.centre_world)
-        for index, (light, view) in enumerate(zip(self.scene.lights, self.views)):
-            p["rsm"].run(self.rsm_rho, self.real + self.synthetic, light, view)
-            p["rsm"].run(self.rsm_mu, self.real, light, view)
-            p["shade"].run(self.direct_fbo, gbuffer_mu, light, self.rsm_rho.depth, view, clear=index == 0)
-            p["shade"].run(self.direct_mu_fbo, gbuffer_mu, light, self.rsm_mu.depth, view, clear=index == 0)
-        self._gather(gbuffer_mu)
-        self._composite("delta_only", gbuffer_mu)
-        delta_only = self._read_output()
-        gbuffer_mu.release()
-        n = self.grid.resolution
-        return FrameImages(np.asarray(self.scene.background_rgb, dtype=np.float32), composite, no_illumination,
-                           delta_only, mask, np.zeros((n, n, n, 3), np.float32))
-
-    @in_context
-    def release(self) -> None:
-        """Free the GL objects (the context too when this renderer made it)."""
-        self._park()
+    def release_method(self) -> None:
         for obj in (self.gather_fbo_direct, self.gather_fbo, self.gather_tex, self.vpl_buffer):
             obj.release()
-        super().release()
-
-
-@dataclass(frozen=True)
-class _Count:
-    dir_vpls: int
 
 
 def gather_numpy(vpls: VPLSet, position: np.ndarray, normal: np.ndarray) -> np.ndarray:

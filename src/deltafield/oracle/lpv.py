@@ -89,6 +89,6 @@ def inject_rsm_pair(res, origin_world, cell_size_m, rho: dict, mu: dict, setting
         inject(all_, vpl_pos, vpl, origin_world, s, sign)
         inject(ind, vpl_pos, vpl, origin_world, s, sign)
         if not delta_mode or sign < 0 or settings.direct_injection == "two_step":
-            direct_pos = rsm["pos"][idx] + n * settings.direct_offset_cells * s
+            direct_pos = rsm["pos"][idx] + n * settings.lookup_offset_cells * s
             inject(all_, direct_pos, sh.arriving_coeffs(rsm["flux_in"][idx], n), origin_world, s, sign)
     return all_, ind

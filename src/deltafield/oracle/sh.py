@@ -128,12 +128,8 @@ def irradiance(coeffs: np.ndarray, normal: np.ndarray, cell_size_m: float) -> np
     """Irradiance (W/m^2) on a receiver with ``normal`` from cell intensity ``coeffs``.
 
     Radiance ~ I / s^2; irradiance gathers the light travelling towards the
-    receiver, i.e. along -n. ``IRRADIANCE_NORMALISATION`` corrects the measured
-    bias of that approximation after propagation (see docs/radiometry.md).
+    receiver, i.e. along -n. No correction factor: the propagation's error is a
+    diffusion, not a constant bias (docs/radiometry.md).
     """
     lobe = clamped_cos(-np.asarray(normal, dtype=np.float64))
-    return IRRADIANCE_NORMALISATION * np.sum(coeffs * lobe[..., None, :], axis=-1) / cell_size_m**2
-
-
-# Set from the measured inverse-square bias of a propagated VPL (tests/test_physics.py).
-IRRADIANCE_NORMALISATION = 1.0
+    return np.sum(coeffs * lobe[..., None, :], axis=-1) / cell_size_m**2

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .settings import Settings
+
 
 @dataclass(frozen=True)
 class Camera:
@@ -97,51 +99,6 @@ class SpotLight:
 
 
 Light = DirectionalLight | SpotLight
-
-
-@dataclass(frozen=True)
-class Settings:
-    """Render settings. Defaults are the paper's (Franke 2013)."""
-
-    lpv_resolution: int = 32
-    propagation_steps: int = 32
-    rsm_resolution: int = 512
-    # VPLs sit this many cells along their normal, so that a surface does not
-    # light (or darken) itself through the cell it lies in.
-    vpl_offset_cells: float = 0.5
-    # Direct light is injected this many cells in front of the surface (along
-    # its normal, which faces the light), where the surface's own lookup reads it.
-    direct_offset_cells: float = 0.5
-    # False: the direct delta (light arriving at surfaces) enters the DLPV but is
-    # not propagated: it has arrived. True: it diffuses with the bounce light,
-    # which in a 2-band LPV makes surfaces shadow themselves (docs/radiometry.md).
-    propagate_direct: bool = False
-    # "two_step": direct light + at rho's texels and - at mu's (the paper);
-    # "mu_only": only the - at mu's texels, i.e. the light O takes from the real
-    # surfaces, without re-emitting it around O (see docs/radiometry.md).
-    direct_injection: str = "two_step"
-    # O blocks the delta crossing its cells (a geometry volume of O): its own
-    # direct light and bounce no longer leak through it onto the real surfaces
-    # behind. False: the paper's propagation, unoccluded.
-    object_occlusion: bool = True
-    # True: the delta also holds the real scene's bounce light that O blocks
-    # between real surfaces (mu's VPLs propagated through O's occlusion, minus
-    # their free propagation); needs object_occlusion. Off by default: in a
-    # two-band volume it raised the error on two of three scenes (docs/evaluation.md).
-    blocked_bounce: bool = False
-    # Receivers read the volume this many cells along their normal.
-    lookup_offset_cells: float = 0.5
-    # Edge of the default cubic volume in units of O's largest extent.
-    volume_scale: float = 4.0
-    # "dlpv" (the paper), "dlpv_sm" (direct delta from shadow maps, indirect from
-    # the DLPV), "dr" (differential rendering: direct delta only), "dir"
-    # (Differential Instant Radiosity with ``dir_vpls`` VPLs).
-    method: str = "dlpv"
-    dir_vpls: int = 256
-    # The one global knob: multiplies the output radiance. Defaults to 1.
-    exposure: float = 1.0
-    # "off" | "scale" | "scale_and_white_balance": register the lights to the photo.
-    light_registration: str = "off"
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from .settings import settings_model
+
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Vec3 = tuple[Finite, Finite, Finite]
 NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
@@ -114,30 +116,8 @@ class ProbeSpec(Strict):
 LightSpec = Annotated[DirectionalSpec | SpotSpec | ProbeSpec, Field(discriminator="type")]
 
 
-class SettingsSpec(Strict):
-    lpv_resolution: Annotated[int, Field(ge=4, le=256, strict=True)] = 32
-    propagation_steps: Annotated[int, Field(ge=0, le=1024, strict=True)] = 32
-    rsm_resolution: Annotated[int, Field(ge=16, le=4096, strict=True)] = 512
-    vpl_offset_cells: Annotated[float, Field(ge=0.0, le=4.0)] = 0.5
-    direct_offset_cells: Annotated[float, Field(ge=0.0, le=4.0)] = 0.5
-    lookup_offset_cells: Annotated[float, Field(ge=0.0, le=4.0)] = 0.5
-    volume_scale: Annotated[float, Field(gt=1.0, le=100.0)] = 4.0
-    direct_injection: Literal["two_step", "mu_only"] = "two_step"
-    method: Literal["dlpv", "dlpv_sm", "dr", "dir"] = "dlpv"
-    dir_vpls: Annotated[int, Field(ge=1, le=4096, strict=True)] = 256
-    object_occlusion: bool = True
-    blocked_bounce: bool = False
-    propagate_direct: bool = False
-    exposure: Annotated[float, Field(gt=0.0, allow_inf_nan=False)] = 1.0
-    # Scale the lights (and white-balance them) so that the render of the real scene
-    # matches the photo (deltafield.capture.registration).
-    light_registration: Literal["off", "scale", "scale_and_white_balance"] = "off"
-
-    @model_validator(mode="after")
-    def _blocked_bounce_needs_occlusion(self):
-        if self.blocked_bounce and not self.object_occlusion:
-            raise ValueError("blocked_bounce = true needs object_occlusion = true (O's occlusion is what blocks)")
-        return self
+# Declared once, with the rest of what a setting is, in scene/settings.py.
+SettingsSpec = settings_model()
 
 
 class VolumeSpec(Strict):

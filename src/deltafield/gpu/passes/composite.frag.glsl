@@ -1,5 +1,12 @@
-// Composite: background + the DLPV's change on real surfaces; O lit directly
-// (shadow-mapped) and indirectly (regular LPV); background where nothing is.
+// Composite: background + the delta on real surfaces; O lit directly
+// (shadow-mapped) and indirectly (the LPV of mu and the delta's indirect part);
+// background where nothing is. A method picks its variant (composite.py):
+//   RECEIVER_VOLUME       real surfaces read the delta volume (triple 0)
+//   SHADOW_MAPPED_DELTA   real surfaces add E_rho - E_mu of the shadow maps
+//   OBJECT_VOLUME_LIGHT   O is lit indirectly by the volumes
+const bool receiver_volume = bool(RECEIVER_VOLUME);
+const bool shadow_mapped_delta = bool(SHADOW_MAPPED_DELTA);
+const bool object_volume_light = bool(OBJECT_VOLUME_LIGHT);
 #include "common/sh.glsl"
 #include "common/volume.glsl"
 
@@ -8,16 +15,14 @@ uniform sampler2D u_pos_id;
 uniform sampler2D u_normal;
 uniform sampler2D u_albedo;
 uniform sampler2D u_direct_irradiance;     // shadow-mapped with rho's maps
-uniform sampler2D u_direct_irradiance_mu;  // shadow-mapped with mu's maps (dlpv_sm, dr)
+uniform sampler2D u_direct_irradiance_mu;  // shadow-mapped with mu's maps (SHADOW_MAPPED_DELTA)
 uniform sampler2D u_remap;          // output pixel -> pinhole pixel (distortion)
-uniform sampler3D u_delta_r, u_delta_g, u_delta_b;     // DLPV (accumulated); indirect only for dlpv_sm
+uniform sampler3D u_delta_r, u_delta_g, u_delta_b;     // DLPV (accumulated); indirect only with SHADOW_MAPPED_DELTA
 uniform sampler3D u_lpv_mu_r, u_lpv_mu_g, u_lpv_mu_b;  // regular LPV of mu's VPLs
 uniform sampler3D u_delta_ind_r, u_delta_ind_g, u_delta_ind_b;  // indirect part of the delta
-uniform float u_irradiance_normalisation;
 uniform float u_lookup_offset_cells;
 uniform float u_exposure;
-uniform int u_mode;                 // 0 composite, 1 no illumination, 2 delta only, 3 render (no photo)
-uniform int u_method;               // 0 dlpv, 1 dlpv_sm (direct delta from shadow maps), 2 dr (direct delta only)
+uniform int u_mode;                 // the panel: 0 composite, 1 no illumination, 2 delta only, 3 render (no photo)
 uniform ivec2 u_gbuffer_size;
 
 layout(location = 0) out vec4 out_radiance;
@@ -29,7 +34,7 @@ vec3 volume_irradiance(sampler3D r, sampler3D g, sampler3D b, vec3 pos_world, ve
     vec4 lobe = sh_clamped_cos(-n);
     vec3 e = vec3(dot(texture(r, uvw), lobe), dot(texture(g, uvw), lobe), dot(texture(b, uvw), lobe));
     // Radiance ~ intensity / s^2 (DESIGN.md section 3).
-    return u_irradiance_normalisation * e / (u_cell_size_m * u_cell_size_m);
+    return e / (u_cell_size_m * u_cell_size_m);
 }
 
 void main() {
@@ -53,16 +58,16 @@ void main() {
             // would show as steps in a photo-like image.
             result = albedo.rgb / SH_PI * e_direct;
         } else if (synthetic) {
-            // dr has no volumes: O gets its direct light only.
-            vec3 e_ind = u_method == 2 ? vec3(0.0) :
+            // Without volumes O gets its direct light only.
+            vec3 e_ind = !object_volume_light ? vec3(0.0) :
                 volume_irradiance(u_lpv_mu_r, u_lpv_mu_g, u_lpv_mu_b, p, n)
                 + volume_irradiance(u_delta_ind_r, u_delta_ind_g, u_delta_ind_b, p, n);
             result = albedo.rgb / SH_PI * (e_direct + max(e_ind, vec3(0.0)));
         } else if (u_mode == 1) {
             result = background;
         } else {
-            vec3 e_delta = u_method == 2 ? vec3(0.0) : volume_irradiance(u_delta_r, u_delta_g, u_delta_b, p, n);
-            if (u_method != 0) {
+            vec3 e_delta = !receiver_volume ? vec3(0.0) : volume_irradiance(u_delta_r, u_delta_g, u_delta_b, p, n);
+            if (shadow_mapped_delta) {
                 // The crisp direct delta: what O's shadow maps take away.
                 e_delta += e_direct - texelFetch(u_direct_irradiance_mu, st, 0).rgb;
             }

@@ -1,60 +1,79 @@
-"""Composite pass.
-
-Inputs:  background, GBuffer, direct irradiance, the DLPV, the LPV of mu and
-         the delta's indirect part, the distortion remap.
-Outputs: linear radiance (rgba32f) in the photo's own (distorted) pixel grid.
-"""
+"""Composite: the photo plus the delta on real surfaces, O lit, the photo
+elsewhere; linear radiance (rgba32f) in the photo's own (distorted) pixel
+grid. One program per variant (a method's choice, compile-time defines) and a
+panel uniform (the composite or one of Figure 1's other panels)."""
 
 from __future__ import annotations
 
-from ...oracle import sh
+from dataclasses import dataclass
+
 from .. import programs
+from .base import RenderPass, bind_textures, colour_target
 
-MODES = {"composite": 0, "no_illumination": 1, "delta_only": 2, "render": 3}
-METHODS = {"dlpv": 0, "dlpv_sm": 1, "dr": 2}
+PANELS = {"composite": 0, "no_illumination": 1, "delta_only": 2, "render": 3}
 
 
-class CompositePass:
+@dataclass(frozen=True)
+class CompositeVariant:
+    """Where a method's delta comes from."""
+
+    receiver_volume: bool  # real surfaces read the delta volume (its triple 0)
+    shadow_mapped_delta: bool  # real surfaces add E_rho - E_mu of the shadow maps
+    object_volume_light: bool  # O is lit indirectly by the LPV of mu and the delta's indirect part
+
+    def defines(self) -> dict[str, int]:
+        return {"RECEIVER_VOLUME": int(self.receiver_volume), "SHADOW_MAPPED_DELTA": int(self.shadow_mapped_delta),
+                "OBJECT_VOLUME_LIGHT": int(self.object_volume_light)}
+
+
+class CompositePass(RenderPass):
     name = "composite"
+    reads = {"background": "the photo (linear, rgb32f)", "gbuffer": "GBuffer",
+             "direct_irradiance": "shadow-mapped direct irradiance with rho's maps",
+             "direct_irradiance_mu": "the same with mu's maps (shadow_mapped_delta)",
+             "remap": "photo pixel -> pinhole pixel (lens distortion)", "grid": "LPVGrid (volumes)",
+             "delta": "SHVolumes of the delta, triples (what real surfaces read, the indirect part); or None",
+             "lpv_mu": "SHVolumes of the LPV of mu (lights O); or None",
+             "settings": "Settings (lookup offset, exposure)"}
+    writes = {"radiance": "framebuffer of the output target"}
+    options = {"variant": "CompositeVariant", "panel": "a key of PANELS"}
 
     def __init__(self, ctx):
-        self.ctx = ctx
-        self.prog = programs.fullscreen_program(ctx, "composite")
-        self.vao = ctx.vertex_array(self.prog, [])
+        super().__init__(ctx)
+        self._variants: dict[CompositeVariant, tuple] = {}
+
+    def _program(self, variant: CompositeVariant):
+        if variant not in self._variants:
+            prog = programs.program(self.ctx, "composite", ("vert", "frag"), variant.defines(), vertex="fullscreen")
+            self._variants[variant] = prog, self.ctx.vertex_array(prog, [])
+        return self._variants[variant]
 
     def make_target(self, size):
+        return colour_target(self.ctx, size, "composite")
+
+    def run(self, *, background, gbuffer, direct_irradiance, direct_irradiance_mu, remap, grid, delta, lpv_mu,
+            settings, radiance, variant: CompositeVariant, panel: str) -> None:
         import moderngl
 
-        tex = self.ctx.texture(size, 4, dtype="f4")
-        tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        tex.label = "composite"
-        return tex, self.ctx.framebuffer(color_attachments=[tex])
-
-    def run(self, fbo, mode: str, background, gbuffer, direct_irradiance, direct_irradiance_mu, remap, grid,
-            delta_fields, lpv_mu, settings) -> None:
-        """``delta_fields``: SHVolumes of (what real surfaces read, the delta's indirect
-        part); ``lpv_mu``: the LPV of mu's VPLs (lights O)."""
-        import moderngl
-
-        ctx, prog = self.ctx, self.prog
-        fbo.use()
-        fbo.viewport = (0, 0, *fbo.size)
-        ctx.enable_only(0)
+        prog, vao = self._program(variant)
+        radiance.use()
+        radiance.viewport = (0, 0, *radiance.size)
+        self.ctx.enable_only(0)
         samplers = {"u_background": background, "u_pos_id": gbuffer.pos_id, "u_normal": gbuffer.normal,
                     "u_albedo": gbuffer.albedo, "u_direct_irradiance": direct_irradiance,
                     "u_direct_irradiance_mu": direct_irradiance_mu, "u_remap": remap}
-        for prefix, triple in (("u_delta", delta_fields.textures[0]), ("u_lpv_mu", lpv_mu.textures[0]),
-                               ("u_delta_ind", delta_fields.textures[1])):
-            for ch, tex in zip("rgb", triple):
-                samplers[f"{prefix}_{ch}"] = tex
-        for unit, (name, tex) in enumerate(samplers.items()):
-            tex.use(unit)
-            prog[name].value = unit
+        volumes = []
+        if delta is not None:
+            volumes += [("u_delta", delta.textures[0]), ("u_delta_ind", delta.textures[1])]
+        if lpv_mu is not None:
+            volumes.append(("u_lpv_mu", lpv_mu.textures[0]))
+        for prefix, triple in volumes:
+            samplers.update({f"{prefix}_{ch}": tex for ch, tex in zip("rgb", triple)})
+        bind_textures(prog, samplers)
         grid.set_uniforms(prog)
-        prog["u_irradiance_normalisation"].value = float(sh.IRRADIANCE_NORMALISATION)
-        prog["u_lookup_offset_cells"].value = float(settings.lookup_offset_cells)
+        if "u_lookup_offset_cells" in prog:
+            prog["u_lookup_offset_cells"].value = float(settings.lookup_offset_cells)
         prog["u_exposure"].value = float(settings.exposure)
-        prog["u_mode"].value = MODES[mode]
-        prog["u_method"].value = METHODS[settings.method]
+        prog["u_mode"].value = PANELS[panel]
         prog["u_gbuffer_size"].value = gbuffer.size
-        self.vao.render(moderngl.TRIANGLES, vertices=3)
+        vao.render(moderngl.TRIANGLES, vertices=3)

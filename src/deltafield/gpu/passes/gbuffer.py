@@ -1,14 +1,14 @@
-"""Camera G-buffer pass.
-
-Inputs:  meshes, the camera (OpenCV), depth range.
-Outputs: GBuffer — pos_id, normal (facing the camera), albedo (a = synthetic).
-"""
+"""Camera G-buffer: world position and object id, normal facing the camera,
+albedo (alpha 1 on O), for every pixel of the undistorted camera image."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from .. import programs
+from .base import RenderPass
 
 
 @dataclass
@@ -20,17 +20,26 @@ class GBuffer:
     fbo: object
     size: tuple[int, int]
 
+    def read(self, name: str) -> np.ndarray:
+        """(H, W, 4) float32 of ``pos_id``, ``normal`` or ``albedo``, row 0 at the bottom (GL)."""
+        w, h = self.size
+        return np.frombuffer(getattr(self, name).read(), dtype=np.float32).reshape(h, w, 4).copy()
+
     def release(self) -> None:
         for t in (self.fbo, self.pos_id, self.normal, self.albedo, self.depth):
             t.release()
 
 
-class GBufferPass:
+class GBufferPass(RenderPass):
     name = "gbuffer"
+    reads = {"meshes": "GPU meshes to draw (real, and O for rho)",
+             "clip_from_world": "the camera's 4x4 view-projection",
+             "camera_centre_world": "where normals are turned towards"}
+    writes = {"gbuffer": "GBuffer (cleared first)"}
 
     def __init__(self, ctx):
-        self.ctx = ctx
-        self.prog = programs.program(ctx, "gbuffer", ("vert", "frag"))
+        super().__init__(ctx)
+        self.prog = programs.program(ctx, "gbuffer", ("vert", "frag"), vertex="mesh")
 
     def make_targets(self, size: tuple[int, int], label: str) -> GBuffer:
         import moderngl
@@ -43,13 +52,13 @@ class GBufferPass:
         fbo = self.ctx.framebuffer(color_attachments=texs, depth_attachment=depth)
         return GBuffer(*texs, depth, fbo, size)
 
-    def run(self, targets: GBuffer, meshes, clip_from_world, camera_centre_world) -> None:
+    def run(self, *, meshes, clip_from_world, camera_centre_world, gbuffer: GBuffer) -> None:
         import moderngl
 
         ctx, prog = self.ctx, self.prog
-        targets.fbo.use()
-        targets.fbo.viewport = (0, 0, *targets.size)
-        targets.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        gbuffer.fbo.use()
+        gbuffer.fbo.viewport = (0, 0, *gbuffer.size)
+        gbuffer.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable_only(moderngl.DEPTH_TEST)
         prog["u_clip_from_world"].write(clip_from_world.T.astype("f4").tobytes())
         prog["u_camera_centre_world"].value = tuple(float(c) for c in camera_centre_world)

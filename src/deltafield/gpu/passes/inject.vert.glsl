@@ -24,9 +24,9 @@ uniform sampler2D u_mu_flux_in;
 uniform int u_rsm_resolution;
 // Delta mode draws 4 points per entry of this list (compact.comp.glsl).
 layout(std430, binding = 3) readonly buffer Texels { uint texel_index[]; };
-uniform bool u_delta_mode;
+const bool delta_mode = bool(DELTA_MODE);   // the variant (inject.py compiles both)
 uniform float u_vpl_offset_cells;
-uniform float u_direct_offset_cells;
+uniform float u_lookup_offset_cells;
 uniform bool u_direct_rho_term;    // false: only the light that O takes from the real surfaces
 uniform ivec2 u_atlas_tiles;       // tiles along x and y
 uniform ivec2 u_atlas_size;
@@ -44,18 +44,18 @@ void discard_point() {
 }
 
 void main() {
-    int texel = u_delta_mode ? int(texel_index[gl_VertexID / 4]) : gl_VertexID / 2;
-    int term = u_delta_mode ? gl_VertexID % 4 : 2 * (gl_VertexID % 2);
+    int texel = delta_mode ? int(texel_index[gl_VertexID / 4]) : gl_VertexID / 2;
+    int term = delta_mode ? gl_VertexID % 4 : 2 * (gl_VertexID % 2);
     ivec2 st = ivec2(texel % u_rsm_resolution, texel / u_rsm_resolution);
 
     bool from_mu = (term == 1 || term == 3);
     vec4 pos_id = from_mu ? texelFetch(u_mu_pos_id, st, 0) : texelFetch(u_rho_pos_id, st, 0);
-    if (u_delta_mode) {
+    if (delta_mode) {
         float other_id = from_mu ? texelFetch(u_rho_pos_id, st, 0).w : texelFetch(u_mu_pos_id, st, 0).w;
         if (other_id == pos_id.w) { discard_point(); return; }
     }
     if (pos_id.w == 0.0) { discard_point(); return; }
-    if (u_delta_mode && term == 2 && !u_direct_rho_term) { discard_point(); return; }
+    if (delta_mode && term == 2 && !u_direct_rho_term) { discard_point(); return; }
 
     vec3 pos_world = pos_id.xyz;
     float sign_ = from_mu ? -1.0 : 1.0;
@@ -76,7 +76,7 @@ void main() {
         // the lobe that lookup reads in full.
         vec3 n = from_mu ? texelFetch(u_mu_normal, st, 0).xyz : texelFetch(u_rho_normal, st, 0).xyz;
         rgb = from_mu ? texelFetch(u_mu_flux_in, st, 0).rgb : texelFetch(u_rho_flux_in, st, 0).rgb;
-        point_world = pos_world + n * (u_direct_offset_cells * u_cell_size_m);
+        point_world = pos_world + n * (u_lookup_offset_cells * u_cell_size_m);
         lobe = sh_arriving(1.0, n);
         v_direct = 1.0;
     }

@@ -1,21 +1,14 @@
 #include "common/material.glsl"
+#include "common/light.glsl"
 
 in vec3 v_pos_world;
 in vec3 v_normal_world;
 in vec2 v_uv;
 
 uniform float u_object_id;        // 0 is reserved for "no geometry"
-uniform int u_light_kind;         // 0 directional, 1 spot
-uniform vec3 u_light_dir_world;   // directional: travel direction; spot: beam axis
-uniform vec3 u_light_pos_world;   // spot only
-uniform vec3 u_light_rgb;         // directional: irradiance W/m^2; spot: intensity W/sr
 uniform float u_texel_area_m2;    // directional: area of one texel perpendicular to the light
 uniform float u_texel_tan_size;   // spot: texel edge on the tan plane (2 tan(half fov) / res)
 uniform mat3 u_light_basis;       // spot: rows = right, up, forward of the light frame
-uniform float u_cos_inner;
-uniform float u_cos_outer;
-uniform float u_inner_rad;
-uniform float u_outer_rad;
 
 layout(location = 0) out vec4 out_pos_id;     // world position, object id
 layout(location = 1) out vec4 out_normal;     // world normal facing the light
@@ -38,11 +31,7 @@ void main() {
         vec2 tan_xy = local.xy / local.z;
         // Solid angle of a texel of the perspective map at this tan-plane position.
         float omega = u_texel_tan_size * u_texel_tan_size / pow(1.0 + dot(tan_xy, tan_xy), 1.5);
-        float cos_axis = dot(travel, u_light_dir_world);
-        float angle = acos(clamp(cos_axis, -1.0, 1.0));
-        float falloff = cos_axis >= u_cos_inner ? 1.0 :
-            (cos_axis <= u_cos_outer ? 0.0 : (u_outer_rad - angle) / (u_outer_rad - u_inner_rad));
-        flux_in = u_light_rgb * falloff * omega;
+        flux_in = u_light_rgb * spot_falloff(travel) * omega;
     }
     if (dot(n, travel) > 0.0) {
         n = -n;   // two-sided surfaces: the lit side faces the light

@@ -1,19 +1,15 @@
-"""Reflective shadow map pass.
-
-Inputs:  meshes (real, and synthetic for rho), one light and its LightView.
-Outputs: RSMTargets — pos_id (world position, object id), normal (facing the
-         light), flux (reflected, W), flux_in (arriving, W), depth (shadow map).
-"""
+"""Reflective shadow map of one light: per texel the surface it sees (world
+position, object id), its normal facing the light, the flux it reflects and
+the flux arriving there (W), and the depth (the shadow map)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
-from ...scene.model import DirectionalLight, SpotLight
+from ...scene.model import DirectionalLight
 from .. import programs
-from ..lightview import LightView
+from ..lightview import LightView, set_light_uniforms
+from .base import RenderPass
 
 
 @dataclass
@@ -31,12 +27,15 @@ class RSMTargets:
             t.release()
 
 
-class RSMPass:
+class RSMPass(RenderPass):
     name = "rsm"
+    reads = {"meshes": "GPU meshes (real for mu; real and O for rho)", "light": "a DirectionalLight or SpotLight",
+             "view": "its LightView"}
+    writes = {"rsm": "RSMTargets (cleared first)"}
 
     def __init__(self, ctx):
-        self.ctx = ctx
-        self.prog = programs.program(ctx, "rsm", ("vert", "frag"))
+        super().__init__(ctx)
+        self.prog = programs.program(ctx, "rsm", ("vert", "frag"), vertex="mesh")
 
     def make_targets(self, resolution: int, label: str) -> RSMTargets:
         import moderngl
@@ -55,40 +54,23 @@ class RSMPass:
             obj.label = f"rsm.{label}.{suffix}"
         return RSMTargets(*colour, depth, fbo, resolution)
 
-    def run(self, targets: RSMTargets, meshes, light, view: LightView) -> None:
+    def run(self, *, meshes, light, view: LightView, rsm: RSMTargets) -> None:
         import moderngl
 
         ctx, prog = self.ctx, self.prog
-        targets.fbo.use()
-        targets.fbo.viewport = (0, 0, targets.resolution, targets.resolution)
-        targets.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        rsm.fbo.use()
+        rsm.fbo.viewport = (0, 0, rsm.resolution, rsm.resolution)
+        rsm.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable_only(moderngl.DEPTH_TEST)
-        prog["u_light_view_proj"].write(view.view_proj.T.astype("f4").tobytes())
+        prog["u_clip_from_world"].write(view.view_proj.T.astype("f4").tobytes())
+        set_light_uniforms(prog, light)
         if isinstance(light, DirectionalLight):
-            prog["u_light_kind"].value = 0
-            prog["u_light_dir_world"].value = tuple(_unit(light.direction_world))
-            prog["u_light_rgb"].value = tuple(float(c) for c in light.irradiance_w_m2)
             prog["u_texel_area_m2"].value = view.texel_area_m2
-        elif isinstance(light, SpotLight):
-            prog["u_light_kind"].value = 1
-            prog["u_light_dir_world"].value = tuple(_unit(light.direction_world))
-            prog["u_light_pos_world"].value = tuple(float(c) for c in light.position_world)
-            prog["u_light_rgb"].value = tuple(float(c) for c in light.intensity_w_sr)
+        else:
             prog["u_texel_tan_size"].value = view.texel_tan_size
             prog["u_light_basis"].write(view.basis.T.astype("f4").tobytes())
-            prog["u_cos_inner"].value = float(np.cos(np.radians(light.inner_deg)))
-            prog["u_cos_outer"].value = float(np.cos(np.radians(light.outer_deg)))
-            prog["u_inner_rad"].value = float(np.radians(light.inner_deg))
-            prog["u_outer_rad"].value = float(np.radians(light.outer_deg))
-        else:  # pragma: no cover - the loader only makes these two
-            raise TypeError(f"unsupported light {type(light).__name__}")
         for mesh in meshes:
             mesh.set_material_uniforms(prog, texture_unit=0)
             prog["u_object_id"].value = mesh.object_id
             mesh.vao_for(ctx, prog).render(moderngl.TRIANGLES)
         ctx.disable(moderngl.DEPTH_TEST)
-
-
-def _unit(v) -> np.ndarray:
-    v = np.asarray(v, dtype=np.float64)
-    return v / np.linalg.norm(v)

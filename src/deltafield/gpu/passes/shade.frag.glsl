@@ -1,17 +1,10 @@
 // Direct irradiance (W/m^2) from one light at every G-buffer pixel, with the
 // light's shadow map; summed over lights by additive blending.
+#include "common/light.glsl"
 uniform sampler2D u_pos_id;
 uniform sampler2D u_normal;
 uniform sampler2DShadow u_shadow_map;
 uniform mat4 u_light_view_proj;
-uniform int u_light_kind;          // 0 directional, 1 spot
-uniform vec3 u_light_dir_world;
-uniform vec3 u_light_pos_world;
-uniform vec3 u_light_rgb;
-uniform float u_cos_inner;
-uniform float u_cos_outer;
-uniform float u_inner_rad;
-uniform float u_outer_rad;
 uniform float u_normal_offset_m;        // move the lookup off the surface against acne,
 uniform float u_normal_offset_slope_m;  // plus this much times (1 - cos) towards grazing light
 // Depth bias in metres along the ray to the light, not in depth-buffer units: a
@@ -47,11 +40,7 @@ void main() {
         float r2 = dot(d, d);
         vec3 travel = d / sqrt(r2);
         towards_light = -travel;
-        float cos_axis = dot(travel, u_light_dir_world);
-        float angle = acos(clamp(cos_axis, -1.0, 1.0));
-        float falloff = cos_axis >= u_cos_inner ? 1.0 :
-            (cos_axis <= u_cos_outer ? 0.0 : (u_outer_rad - angle) / (u_outer_rad - u_inner_rad));
-        e = u_light_rgb * falloff / r2;
+        e = u_light_rgb * spot_falloff(travel) / r2;
     }
     float cos_in = dot(n, towards_light);
     if (cos_in <= 0.0) { out_irradiance = vec4(0.0); return; }

@@ -1,0 +1,46 @@
+"""What several commands share: the setting overrides, derived from the
+settings' declarations (``deltafield.scene.settings``), and the true/false
+argument type."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..scene.settings import choices, declarations
+
+
+def parse_bool(text: str) -> bool:
+    value = text.strip().lower()
+    if value in ("true", "1", "yes", "on"):
+        return True
+    if value in ("false", "0", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+
+
+def flag(setting: str) -> str:
+    return "--" + setting.replace("_", "-")
+
+
+def add_setting_overrides(parser: argparse.ArgumentParser) -> None:
+    """One option per setting (``--lpv-resolution`` for ``lpv_resolution``);
+    values are checked by the scene schema (``api.apply_overrides``)."""
+    from ..methods import method_names
+
+    group = parser.add_argument_group("setting overrides (docs/scene-format.md)")
+    for field, meta, kind in declarations():
+        default = str(field.default).lower() if isinstance(field.default, bool) else field.default
+        help_text = f"{meta['help']} (default {default})".replace("%", "%%")
+        if field.name == "method":
+            group.add_argument(flag(field.name), choices=method_names(), help=help_text)
+        elif choices(kind):
+            group.add_argument(flag(field.name), choices=choices(kind), help=help_text)
+        elif kind is bool:
+            group.add_argument(flag(field.name), type=parse_bool, metavar="true|false", help=help_text)
+        else:
+            group.add_argument(flag(field.name), type=kind, help=help_text)
+
+
+def setting_overrides(args: argparse.Namespace) -> dict:
+    """{setting: value or None (not given)} of a parser made with add_setting_overrides."""
+    return {field.name: getattr(args, field.name) for field, _, _ in declarations()}
