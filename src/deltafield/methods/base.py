@@ -349,10 +349,14 @@ class Renderer:
     @in_context
     def set_synthetic(self, synthetic) -> None:
         """New synthetic objects (O moved, added, removed): the volume follows O,
-        so everything is set up again on the same context."""
+        so everything is set up again on the same context, and a photo that is a
+        render of the real scene is rendered again (the lights' maps are fitted to
+        the volume). Lights registered to a photo keep their registration."""
         self._release_objects()
         self.scene.synthetic = list(synthetic)
         self._set_up()
+        if self.scene.render_background:
+            self._set_background(self.render_real_scene())
 
     @in_context
     def set_real_albedos(self, albedos: dict[int, np.ndarray]) -> None:

@@ -18,6 +18,7 @@ from ..capture.marker import pose_from_marker
 from ..capture.probe import lights_from_probe
 from ..errors import InputError
 from ..imageio import read_image_linear, srgb_to_linear
+from ..methods.registry import methods_using, unused_settings
 from .gtjson import load_gt_scene
 from .model import Camera, DirectionalLight, MeshInstance, Scene, Settings, SpotLight, VolumeBounds
 from .reading import intrinsic_matrix, object_transform, read_mesh, read_scene_text, rigid_pose, shape_mesh, unit_vector
@@ -46,7 +47,20 @@ def load_scene(path: str | Path, background: Literal["mu"] | None = "mu") -> Sce
         spec = SceneSpec.model_validate(raw)
     except ValidationError as exc:
         raise InputError(_describe(path, text, exc)) from None
+    _check_settings_used(spec, path, text)
     return build_scene(spec, path.parent, str(path))
+
+
+def _check_settings_used(spec: SceneSpec, path: Path, text: str) -> None:
+    """A setting the file gives that its method does not read is a mistake
+    (``--method`` on the command line may still pick another method)."""
+    given = sorted(spec.settings.model_fields_set - {"method"})
+    for name in unused_settings(spec.settings.method, given):
+        line = _line_of(text, ["settings", name])
+        where = f"{path}:{line}" if line else str(path)
+        users = ", ".join(methods_using(name))
+        raise InputError(f"{where}: settings.{name}: the {spec.settings.method} method does not read it "
+                         f"(a setting of {users})")
 
 
 def _describe(path: Path, text: str, exc: ValidationError) -> str:
