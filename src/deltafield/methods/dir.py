@@ -31,7 +31,7 @@ about six rgba32f textures of rsm_resolution^2 per light per frame); the time of
 the read-back and the sampling is counted in the ``inject`` stage, by the wall
 clock. The gather is GPU work, counted in ``composite``.
 
-Radiometry as DESIGN.md section 3: VPL intensity Phi / pi max(0, n . w),
+Radiometry as docs/design.md section 3: VPL intensity Phi / pi max(0, n . w),
 irradiance I cos_r / r^2, with r^2 replaced by r^2 + A / pi (A: the surface area
 the VPL stands for), the on-axis irradiance of a Lambertian disk of area A with
 the VPL's flux: exact far away, the exitance Phi / A at r = 0. A texel's area is

@@ -213,7 +213,7 @@ def _light(raw: dict, path: Path, field: str):
             outer_deg=float(s.cutoff_angle_deg),
         )
     if kind == "point":
-        # DESIGN.md: a point light is a spot with a 180 degree cone; its axis is
+        # docs/design.md §3: a point light is a spot with a 180 degree cone; its axis is
         # then irrelevant.
         p = _validate(_PointJSON, raw, path, field)
         return SpotLight(

@@ -33,7 +33,7 @@ vec3 volume_irradiance(sampler3D r, sampler3D g, sampler3D b, vec3 pos_world, ve
     vec3 uvw = cell / float(u_lpv_resolution);
     vec4 lobe = sh_clamped_cos(-n);
     vec3 e = vec3(dot(texture(r, uvw), lobe), dot(texture(g, uvw), lobe), dot(texture(b, uvw), lobe));
-    // Radiance ~ intensity / s^2 (DESIGN.md section 3).
+    // Radiance ~ intensity / s^2 (docs/design.md section 3).
     return e / (u_cell_size_m * u_cell_size_m);
 }
 

@@ -6,7 +6,7 @@
 // VPL visibility is ignored (no shadow maps per VPL).
 //
 // A VPL of flux phi (signed, RGB), normal n_s and area A emits the intensity
-// I(w) = phi / pi * max(0, n_s . w) (DESIGN.md section 3). At a receiver at
+// I(w) = phi / pi * max(0, n_s . w) (docs/design.md section 3). At a receiver at
 // distance r with normal n_r:
 //     E = I(w) * max(0, n_r . -w) / (r^2 + A / pi)
 // The A / pi is the clamp against the 1 / r^2 singularity: it is the on-axis
