@@ -24,7 +24,7 @@ from ..gpu.occlusion import object_opacity
 from ..gpu.passes.combine import CombinePass
 from ..gpu.passes.compact import CompactPass
 from ..gpu.passes.composite import CompositeVariant
-from ..gpu.passes.inject import InjectPass
+from ..gpu.passes.inject import InjectFieldPass, InjectPass
 from ..gpu.passes.propagate import PropagatePass
 from ..gpu.passes.publish import PublishPass
 from ..gpu.passes.resolve import ResolvePass
@@ -65,6 +65,7 @@ class DeltaVolumeFrame:
         ctx, s = self.ctx, self.scene.settings
         self.compact_pass = CompactPass.shared(ctx)
         self.inject_pass = InjectPass.shared(ctx)
+        self.inject_field_pass = InjectFieldPass.shared(ctx)
         self.resolve_pass = ResolvePass.shared(ctx)
         self.combine_pass = CombinePass.shared(ctx)
         self.propagate_pass = PropagatePass.shared(ctx)
@@ -88,8 +89,7 @@ class DeltaVolumeFrame:
         self.atlas.clear()
         for light, view in zip(self.scene.lights, self.views):
             self.rsm_pass.run(meshes=self.real, light=light, view=view, rsm=self.rsm_mu)
-            self.inject_pass.run(rsm_rho=self.rsm_mu, rsm_mu=None, texel_list=None, grid=self.grid, settings=s,
-                                 atlas=self.atlas)
+            self.inject_field_pass.run(rsm=self.rsm_mu, grid=self.grid, settings=s, atlas=self.atlas)
         self.resolve_pass.run(atlas=self.atlas, triple=self.atlas.indirect, volumes=self.lpv_mu)
         self.propagate_pass.run(opacity=None, volumes=self.lpv_mu, steps=s.propagation_steps)
         self.publish_pass.run(unpropagated=None, volumes=self.lpv_mu)
