@@ -34,7 +34,7 @@ def add_setting_overrides(parser: argparse.ArgumentParser) -> None:
         if field.name == "method":
             group.add_argument(flag(field.name), choices=method_names(), help=help_text)
         elif choices(kind):
-            group.add_argument(flag(field.name), choices=choices(kind), help=help_text)
+            group.add_argument(flag(field.name), choices=choices(kind), type=type(choices(kind)[0]), help=help_text)
         elif kind is bool:
             group.add_argument(flag(field.name), type=parse_bool, metavar="true|false", help=help_text)
         else:

@@ -125,10 +125,14 @@ class SHVolumes:
     A_{k+1} = V + P A_k from A_0 = V: the same sum, one write a cell a step.
     """
 
-    def __init__(self, ctx, resolution: int, count: int, label: str, outputs: int | None = None):
+    def __init__(self, ctx, resolution: int, count: int, label: str, outputs: int | None = None,
+                 mipmapped: bool = False):
         """``outputs``: texture triples to publish into (default one per field; more
-        when a field is published twice, see PublishPass)."""
+        when a field is published twice, see PublishPass); ``mipmapped``: the
+        textures carry a mip chain (DownsamplePass fills it; cone tracing)."""
         import moderngl
+
+        from .passes.downsample import mip_texture
 
         self.resolution = resolution
         self.count = count
@@ -140,11 +144,14 @@ class SHVolumes:
             buf.label = f"{label}.{kind}"
         self.textures = []
         for v in range(outputs or count):
-            triple = [ctx.texture3d((resolution,) * 3, 4, dtype="f4") for _ in range(3)]
-            for ch, tex in zip("rgb", triple):
-                tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
-                tex.repeat_x = tex.repeat_y = tex.repeat_z = False
-                tex.label = f"{label}[{v}].{ch}"
+            if mipmapped:
+                triple = [mip_texture(ctx, resolution, 4, f"{label}[{v}].{ch}") for ch in "rgb"]
+            else:
+                triple = [ctx.texture3d((resolution,) * 3, 4, dtype="f4") for _ in range(3)]
+                for ch, tex in zip("rgb", triple):
+                    tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+                    tex.repeat_x = tex.repeat_y = tex.repeat_z = False
+                    tex.label = f"{label}[{v}].{ch}"
             self.textures.append(triple)
 
     def swap(self) -> None:

@@ -8,7 +8,7 @@ Importing this package registers them, in the order below (the order of
 
 from __future__ import annotations
 
-from . import dr, dlpv, dir  # noqa: F401  (registration)
+from . import dr, dlpv, dir, dvct  # noqa: F401  (registration)
 from .base import STAGES, FrameImages, Renderer
 from .registry import MethodSpec, all_methods, get_method, method_names
 

@@ -72,6 +72,15 @@ class Settings:
         "Off by default: measured against the path tracer it helps on one scene of three at 32 steps, two of "
         "three at 8 (docs/evaluation.md)", valid="needs `object_occlusion = true`")
     dir_vpls: int = setting(256, "VPLs of the `dir` method, per set (delta and object)", ge=1, le=4096)
+    dvct_cones: Literal[6, 9, 16, 32] = setting(
+        16, "cones per receiver of the `dvct` method, tiling the hemisphere (equal solid angles 2 pi / count, "
+        "docs/radiometry.md)")
+    dvct_start_cells: float = setting(
+        1.0, "where `dvct`'s cones start, in cells along the receiver's normal (nearer, a surface lights "
+        "itself through the cells it lies in)", unit="cells", ge=0.5, le=4.0)
+    dvct_gather_scale: Literal[1, 2, 4] = setting(
+        4, "`dvct` gathers one pixel per scale x scale and brings it to every pixel by a depth- and normal-aware "
+        "upsampling (docs/evaluation.md measures the error it costs)", unit="pixels")
     light_registration: Literal["off", "scale", "scale_and_white_balance"] = setting(
         "off", "scale (and white-balance) the lights so that the render of the real scene matches the photo in "
         "a least-squares sense (needs a background image; reported in `timings.json`)", common=True)
@@ -136,7 +145,7 @@ def settings_model():
 
 def _type_name(kind) -> str:
     if choices(kind):
-        return "string"
+        return "integer" if isinstance(choices(kind)[0], int) else "string"
     return {int: "integer", float: "float", bool: "bool", str: "string"}[kind]
 
 
@@ -148,7 +157,7 @@ def _valid(name: str, meta: dict, kind) -> str:
     if meta["valid"]:
         return meta["valid"]
     if choices(kind):
-        return ", ".join(f'`"{c}"`' for c in choices(kind))
+        return ", ".join(f'`"{c}"`' if isinstance(c, str) else f"{c}" for c in choices(kind))
     lo = meta["ge"] if meta["ge"] is not None else meta["gt"]
     if lo is not None and meta["le"] is not None:
         return f"{lo:g}..{meta['le']:g}" if meta["ge"] is not None else f"({lo:g}, {meta['le']:g}]"

@@ -1,0 +1,73 @@
+// Delta cone tracing (oracle/cones.py is the reference): at a receiver, a
+// fixed set of cones about its normal, each marched once through the volumes
+// of rho (the real scene's emission plus the delta's; extinction of the real
+// scene and O) and of mu (the real scene alone). Real receivers get
+// E_rho - E_mu, O's receivers E_rho (O's cells left out of their own cones).
+// Included by cone_gather.frag.glsl and cone_upsample.frag.glsl.
+#include "common/sh.glsl"
+#include "common/volume.glsl"
+
+const int MAX_CONES = 32;
+const float T_MIN = 0.01;
+
+uniform sampler3D u_sigma_real;     // extinction, 1/m, mip chain
+uniform sampler3D u_sigma_object;
+uniform sampler3D u_real_r, u_real_g, u_real_b;     // emission SH (intensity per cell), mip chain
+uniform sampler3D u_delta_r, u_delta_g, u_delta_b;
+uniform int u_cone_count;
+uniform vec4 u_cones[MAX_CONES];    // local direction (about +z), weight
+uniform float u_cone_solid_angle;
+uniform float u_start_cells;
+
+mat3 tangent_frame(vec3 n) {
+    vec3 helper = abs(n.y) < 0.9 ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0);
+    vec3 t = normalize(cross(helper, n));
+    return mat3(t, cross(n, t), n);   // columns: local x, y, z in world space
+}
+
+vec3 emission(sampler3D r, sampler3D g, sampler3D b, vec3 uvw, float lod, vec4 toward) {
+    return vec3(dot(textureLod(r, uvw, lod), toward), dot(textureLod(g, uvw, lod), toward),
+                dot(textureLod(b, uvw, lod), toward));
+}
+
+// The delta's indirect irradiance at a receiver (x, n): E_rho - E_mu on real
+// surfaces, E_rho on O's.
+vec3 cone_delta_irradiance(vec3 x, vec3 n, bool object_receiver) {
+    float s = u_cell_size_m;
+    float n_cells = float(u_lpv_resolution);
+    float inv_volume = 1.0 / (s * s * s);
+    float sqrt_omega = sqrt(u_cone_solid_angle);
+    mat3 frame = tangent_frame(n);
+    vec3 e_rho = vec3(0.0), e_mu = vec3(0.0);
+    for (int k = 0; k < u_cone_count; ++k) {
+        vec3 d = frame * u_cones[k].xyz;
+        vec4 toward = sh_basis(-d);
+        vec3 l_rho = vec3(0.0), l_mu = vec3(0.0);
+        float t_rho = 1.0, t_mu = 1.0;
+        float t = u_start_cells * s;
+        while (max(t_rho, t_mu) >= T_MIN) {
+            vec3 cell = volume_cell_coord(x + t * d);
+            if (any(lessThan(cell, vec3(0.0))) || any(greaterThanEqual(cell, vec3(n_cells)))) break;
+            float footprint = max(t * sqrt_omega, s);
+            float lod = log2(footprint / s);
+            float dt = footprint;
+            vec3 uvw = cell / n_cells;
+            vec3 real = emission(u_real_r, u_real_g, u_real_b, uvw, lod, toward);
+            vec3 delta = emission(u_delta_r, u_delta_g, u_delta_b, uvw, lod, toward);
+            float sigma_real = textureLod(u_sigma_real, uvw, lod).r;
+            float sigma_object = object_receiver ? 0.0 : textureLod(u_sigma_object, uvw, lod).r;
+            if (t_rho >= T_MIN) {
+                l_rho += t_rho * max(real + delta, vec3(0.0)) * inv_volume * dt;
+                t_rho *= exp(-(sigma_real + sigma_object) * dt);
+            }
+            if (t_mu >= T_MIN) {
+                l_mu += t_mu * max(real, vec3(0.0)) * inv_volume * dt;
+                t_mu *= exp(-sigma_real * dt);
+            }
+            t += dt;
+        }
+        e_rho += u_cones[k].w * l_rho;
+        e_mu += u_cones[k].w * l_mu;
+    }
+    return object_receiver ? e_rho : e_rho - e_mu;
+}

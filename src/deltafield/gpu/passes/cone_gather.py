@@ -1,0 +1,111 @@
+"""Cone gather (``dvct``): the delta's indirect irradiance at every G-buffer
+pixel by cones through the volumes of rho and mu (``cone_gather.frag.glsl``;
+its oracle ``oracle/cones.py``), added to the direct-irradiance target so the
+composite's shadow-mapped delta carries it, and alone into its own target.
+
+At a reduced resolution (``scale`` > 1: one gather pixel per scale x scale
+G-buffer pixels) the cones run on the low-resolution grid and
+``cone_upsample.frag.glsl`` brings the result to every pixel, weighting the
+neighbours by how alike their surfaces are."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...oracle.cones import cone_set
+from .. import programs
+from .base import RenderPass, bind_textures, colour_target
+
+MAX_CONES = 32
+
+
+@dataclass
+class GatherTargets:
+    gather: object  # full-resolution texture of the gather alone
+    into_direct: object  # fbo drawing into [direct irradiance, gather]
+    alone: object  # fbo of the gather alone
+    low: object | None  # reduced-resolution texture (scale > 1)
+    low_fbo: object | None
+    scale: int
+
+    def release(self) -> None:
+        for obj in (self.into_direct, self.alone, self.gather, self.low_fbo, self.low):
+            if obj is not None:
+                obj.release()
+
+
+class ConeGatherPass(RenderPass):
+    name = "cone_gather"
+    reads = {"gbuffer": "GBuffer of the receivers", "grid": "LPVGrid",
+             "volumes": "ConeVolumes: extinction of the real scene and O, emission of the real scene and the delta"}
+    writes = {"targets": "GatherTargets: added to the direct irradiance, and alone"}
+    options = {"cone_count": "cones per receiver (oracle.cones.CONE_COUNTS)",
+               "start_cells": "where cones start, in cells from the surface"}
+
+    def __init__(self, ctx):
+        super().__init__(ctx)
+        self.prog = programs.program(ctx, "cone_gather", ("vert", "frag"), vertex="fullscreen")
+        self.vao = ctx.vertex_array(self.prog, [])
+        self.upsample = programs.program(ctx, "cone_upsample", ("vert", "frag"), vertex="fullscreen")
+        self.upsample_vao = ctx.vertex_array(self.upsample, [])
+
+    def make_targets(self, size, direct_tex, scale: int) -> GatherTargets:
+        tex, alone = colour_target(self.ctx, size, "cone_gather")
+        low = low_fbo = None
+        if scale > 1:
+            low, low_fbo = colour_target(self.ctx, tuple(-(-n // scale) for n in size), "cone_gather.low")
+        return GatherTargets(tex, self.ctx.framebuffer(color_attachments=[direct_tex, tex]), alone, low, low_fbo,
+                             scale)
+
+    def run(self, *, gbuffer, grid, volumes, targets: GatherTargets, cone_count: int, start_cells: float) -> None:
+        import moderngl
+
+        ctx, prog = self.ctx, self.prog
+        targets.alone.clear(0.0, 0.0, 0.0, 0.0)
+        samplers = {"u_pos_id": gbuffer.pos_id, "u_normal": gbuffer.normal, "u_albedo": gbuffer.albedo}
+        samplers.update(u_sigma_real=volumes.sigma_real, u_sigma_object=volumes.sigma_object)
+        for prefix, triple in (("u_real", volumes.real.textures[0]), ("u_delta", volumes.delta.textures[0])):
+            samplers.update({f"{prefix}_{ch}": tex for ch, tex in zip("rgb", triple)})
+        bind_textures(prog, samplers)
+        self._cone_uniforms(prog, grid, cone_count, start_cells)
+        prog["u_scale"].value = targets.scale
+        prog["u_gbuffer_size"].value = gbuffer.size
+        if targets.scale == 1:
+            self._draw(targets.into_direct, gbuffer.size, self.vao, blend=True)
+            return
+        self._draw(targets.low_fbo, targets.low.size, self.vao, blend=False)
+        up = self.upsample
+        bind_textures(up, dict(samplers, u_gather=targets.low))
+        self._cone_uniforms(up, grid, cone_count, start_cells)
+        up["u_scale"].value = targets.scale
+        up["u_gbuffer_size"].value = gbuffer.size
+        self._draw(targets.into_direct, gbuffer.size, self.upsample_vao, blend=True)
+
+    @staticmethod
+    def _cone_uniforms(prog, grid, cone_count: int, start_cells: float) -> None:
+        grid.set_uniforms(prog)
+        dirs, weights, omega = cone_set(cone_count)
+        cones = np.zeros((MAX_CONES, 4), dtype=np.float32)
+        cones[:cone_count, :3] = dirs
+        cones[:cone_count, 3] = weights
+        prog["u_cones"].write(cones.tobytes())
+        prog["u_cone_count"].value = cone_count
+        prog["u_cone_solid_angle"].value = float(omega)
+        prog["u_start_cells"].value = float(start_cells)
+
+    def _draw(self, fbo, size, vao, blend: bool) -> None:
+        import moderngl
+
+        ctx = self.ctx
+        fbo.use()
+        fbo.viewport = (0, 0, *size)
+        if blend:
+            ctx.enable_only(moderngl.BLEND)
+            ctx.blend_func = moderngl.ONE, moderngl.ONE
+            ctx.blend_equation = moderngl.FUNC_ADD
+        else:
+            ctx.enable_only(0)
+        vao.render(moderngl.TRIANGLES, vertices=3)
+        ctx.disable(moderngl.BLEND)

@@ -1,0 +1,148 @@
+"""``dvct``: delta voxel cone tracing (a first version; docs/evaluation.md
+says what it holds and what it does not yet).
+
+The direct delta is ``dr``'s (shadow maps). The indirect delta is gathered at
+every receiver by cones through volumes on the LPV grid, each with a mip
+chain (``oracle/cones.py`` has the radiometry and is the tests' oracle):
+
+* the real scene's extinction, voxelized from the real meshes once, and O's,
+  voxelized at set-up (``gpu/occlusion.py``'s coverage, as extinction);
+* the real scene's emission: the VPLs of mu's RSMs (built once, with the
+  lights; ``build_static``);
+* the delta's emission: the RSM texels that differ between rho and mu, O's lit
+  surface + and the real surface O shadows - (compacted and injected each
+  frame, as the DLPV does, but not propagated).
+
+Each cone is marched once for rho (real + delta emission through real + O)
+and mu (real through real); real receivers get the difference, so the bounce
+O blocks between real surfaces, the bounce it removes and its own bounce are
+all there. O's receivers get rho's gather (with O's own cells left out of
+their cones) instead of the DLPV's LPV of mu. Not yet: environment (probe)
+light, soft lights, radiance from the photo, early-out of cones that meet
+neither O nor the delta.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..gpu.lpv import Atlas, SHVolumes
+from ..gpu.occlusion import object_opacity
+from ..gpu.passes.compact import CompactPass
+from ..gpu.passes.cone_gather import ConeGatherPass
+from ..gpu.passes.downsample import DownsamplePass, mip_texture
+from ..gpu.passes.inject import InjectFieldPass, InjectPass
+from ..gpu.passes.publish import PublishPass
+from ..gpu.passes.resolve import ResolvePass
+from ..oracle.cones import extinction
+from .base import read_rgb
+from .dr import DRRenderer
+from .registry import register
+
+
+@dataclass
+class ConeVolumes:
+    """What the cones read: extinction (1/m) of the real scene and of O, and the
+    emission (SH intensity per cell) of the real scene and of the delta, each a
+    3D texture with its mip chain."""
+
+    sigma_real: object
+    sigma_object: object
+    real: SHVolumes
+    delta: SHVolumes
+
+    def release(self) -> None:
+        self.sigma_real.release()
+        self.sigma_object.release()
+        self.real.release()
+        self.delta.release()
+
+
+@register("dvct", settings=("vpl_offset_cells", "dvct_cones", "dvct_start_cells", "dvct_gather_scale"),
+          help="delta voxel cone tracing: dr's shadows plus the indirect delta (O's bounce, the bounce it "
+               "removes and the bounce it blocks) gathered by cones through the real scene's and the delta's "
+               "volumes")
+class DVCTRenderer(DRRenderer):
+
+    def set_up_method(self) -> None:
+        ctx, s, grid = self.ctx, self.scene.settings, self.grid
+        self.compact_pass = CompactPass.shared(ctx)
+        self.inject_pass = InjectPass.shared(ctx)
+        self.inject_field_pass = InjectFieldPass.shared(ctx)
+        self.resolve_pass = ResolvePass.shared(ctx)
+        self.publish_pass = PublishPass.shared(ctx)
+        self.downsample_pass = DownsamplePass.shared(ctx)
+        self.gather_pass = ConeGatherPass.shared(ctx)
+        self.texel_list = self.compact_pass.make_list(s.rsm_resolution, "dvct.texels")
+        self.atlas = Atlas.make(ctx, s.lpv_resolution, "dvct")
+        n = grid.resolution
+        sigma = {name: extinction(object_opacity(grid, meshes), grid.cell_size_m).astype(np.float32)
+                 for name, meshes in (("real", self.scene.real), ("object", self.synthetic_inside))}
+        self.volumes = ConeVolumes(
+            mip_texture(ctx, n, 1, "dvct.sigma_real", np.ascontiguousarray(sigma["real"]).tobytes()),
+            mip_texture(ctx, n, 1, "dvct.sigma_object", np.ascontiguousarray(sigma["object"]).tobytes()),
+            SHVolumes(ctx, n, 1, "dvct.real", mipmapped=True),
+            SHVolumes(ctx, n, 1, "dvct.delta", mipmapped=True))
+        for texture in (self.volumes.sigma_real, self.volumes.sigma_object):
+            self.downsample_pass.run(texture=texture)
+        self.gather_targets = self.gather_pass.make_targets(self.gbuffer.size, self.direct_tex,
+                                                            s.dvct_gather_scale)
+
+    def build_static(self) -> None:
+        """The real scene's emission: every light's VPLs of mu, once."""
+        s = self.scene.settings
+        self.atlas.clear()
+        for light, view in zip(self.scene.lights, self.views):
+            self.rsm_pass.run(meshes=self.real, light=light, view=view, rsm=self.rsm_mu)
+            self.inject_field_pass.run(rsm=self.rsm_mu, grid=self.grid, settings=s, atlas=self.atlas)
+        self._publish(self.volumes.real)
+
+    def _publish(self, volumes: SHVolumes) -> None:
+        """The atlas's VPLs (its indirect triple) into ``volumes``' textures and their mip chains."""
+        self.resolve_pass.run(atlas=self.atlas, triple=self.atlas.indirect, volumes=volumes)
+        self.publish_pass.run(unpropagated=None, volumes=volumes)
+        for texture in volumes.textures[0]:
+            self.downsample_pass.run(texture=texture)
+
+    # -- per frame ------------------------------------------------------------
+    def begin_frame(self, stage) -> None:
+        with stage("inject"):
+            self.atlas.clear()
+
+    def light_passes(self, stage, index, light, view) -> None:
+        with stage("inject"):
+            self.compact_pass.run(rsm_rho=self.rsm_rho, rsm_mu=self.rsm_mu, texel_list=self.texel_list)
+            self.inject_pass.run(rsm_rho=self.rsm_rho, rsm_mu=self.rsm_mu, texel_list=self.texel_list,
+                                 grid=self.grid, settings=self.scene.settings, atlas=self.atlas)
+        super().light_passes(stage, index, light, view)
+
+    def end_lights(self, stage) -> None:
+        with stage("propagate"):  # the volume's work: no propagation, its mip chain
+            self._publish(self.volumes.delta)
+        with stage("composite"):
+            self.gather(self.gbuffer)
+
+    def gather(self, gbuffer) -> None:
+        s = self.scene.settings
+        self.gather_pass.run(gbuffer=gbuffer, grid=self.grid, volumes=self.volumes, targets=self.gather_targets,
+                             cone_count=s.dvct_cones, start_cells=s.dvct_start_cells)
+
+    def relight_real_scene(self, gbuffer_mu) -> None:
+        super().relight_real_scene(gbuffer_mu)
+        self.gather(gbuffer_mu)
+
+    def volume_dc(self) -> np.ndarray:
+        return self.volumes.delta.read_published(0)[..., 0]
+
+    def readable(self) -> dict:
+        return super().readable() | {
+            "cone_gather": lambda: read_rgb(self.gather_targets.gather),
+            "delta_emission_volume": lambda: self.volumes.delta.read_published(0),
+            "real_emission_volume": lambda: self.volumes.real.read_published(0),
+        }
+
+    def release_method(self) -> None:
+        for obj in (self.texel_list, self.atlas, self.volumes, self.gather_targets):
+            obj.release()

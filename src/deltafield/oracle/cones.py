@@ -1,0 +1,176 @@
+"""NumPy oracle of delta cone tracing (``methods/dvct.py``, ``cone_gather.frag.glsl``).
+
+Volumes on the LPV grid (N^3 cells of edge s), each with a mip chain of
+2x2x2 box averages (level L+1 cell (i, j, k) averages level L's cells 2i..2i+1,
+clamped to the level's edge):
+
+* extinction sigma (1/m): a cell of opacity alpha (``gpu/occlusion.py``: the
+  share of its cross-section a surface covers, averaged over directions) has
+  sigma = -ln(1 - alpha) / s, so the transmittance through it is 1 - alpha.
+  Averaging extinction keeps a plane's optical depth at every level (a wall
+  seen through a coarse cell still blocks what it blocks through fine ones);
+* emission: the SH coefficients c (RGB x 4) of the intensity of the light a
+  cell's surfaces send out (VPLs, Phi/pi clamped_cos(n), as the LPV injects
+  them); c / s^3 is an intensity density, whose line integral along a cone is
+  the cone's radiance (a cell of intensity I seen across its footprint D^2
+  gives I / D^2).
+
+A cone from x along d with solid angle Omega has the footprint D(t) = t
+sqrt(Omega) at distance t (D^2 = Omega t^2: its cross-section), is sampled at
+the mip level whose cells are D wide (lod = log2(D / s), at least 0), and
+advances by one footprint, D, each step (at least one cell). Along it
+
+    L += T * max(0, <c(p), Y(-d)>) / s^3 * dt,    T *= exp(-sigma(p) dt),
+
+starting ``start_cells`` cells from x and ending where the cone leaves the
+volume or T < T_MIN. Each cone is marched once for rho (the real scene's
+emission plus the delta's, extinction of the real scene and O) and mu (the
+real scene alone) together; the delta is their difference, exactly zero where
+the cone meets neither O's cells nor the delta's emission. A receiver with normal n gathers E = sum_k w_k L_k over
+a fixed cone set whose weights w_k = pi cos(theta_k) / sum_j cos(theta_j)
+make a uniform sky of radiance L give E = pi L exactly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import sh
+
+# Cones stop when this little light gets through.
+T_MIN = 0.01
+# A cell fully covered (alpha 1) would have infinite extinction: cap the optical depth of one cell.
+MAX_CELL_OPTICAL_DEPTH = 8.0
+CONE_COUNTS = (6, 9, 16, 32)
+
+
+def cone_set(count: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """(directions (K, 3) about +z, weights (K,), solid angle of each cone).
+
+    Directions: a spherical Fibonacci set on the hemisphere, equal solid
+    angles 2 pi / K (so the cones tile it), deterministic.
+    """
+    if count not in CONE_COUNTS:
+        raise ValueError(f"cone count must be one of {CONE_COUNTS}, got {count}")
+    k = np.arange(count) + 0.5
+    cos_theta = 1.0 - k / count  # uniform in cos: equal solid angle bands
+    phi = k * np.pi * (3.0 - np.sqrt(5.0))
+    sin_theta = np.sqrt(1.0 - cos_theta ** 2)
+    dirs = np.stack([sin_theta * np.cos(phi), sin_theta * np.sin(phi), cos_theta], axis=1)
+    weights = np.pi * cos_theta / cos_theta.sum()
+    return dirs, weights, 2.0 * np.pi / count
+
+
+def extinction(alpha: np.ndarray, cell_size_m: float) -> np.ndarray:
+    """sigma (1/m) of cells of opacity ``alpha``."""
+    depth = -np.log(np.maximum(1.0 - np.asarray(alpha, dtype=np.float64), np.exp(-MAX_CELL_OPTICAL_DEPTH)))
+    return depth / cell_size_m
+
+
+def mip_chain(volume: np.ndarray) -> list[np.ndarray]:
+    """Levels of a (z, y, x, ...) volume: 2x2x2 box averages down to one cell."""
+    levels = [np.asarray(volume, dtype=np.float64)]
+    while levels[-1].shape[0] > 1:
+        v = levels[-1]
+        n = v.shape[0]
+        m = max(1, n // 2)
+        idx = [np.minimum(2 * np.arange(m) + o, n - 1) for o in (0, 1)]
+        acc = 0.0
+        for oz in idx:
+            for oy in idx:
+                for ox in idx:
+                    acc = acc + v[oz][:, oy][:, :, ox]
+        levels.append(acc / 8.0)
+    return levels
+
+
+def sample(levels: list[np.ndarray], cell_coord: np.ndarray, lod: float) -> np.ndarray:
+    """GL's textureLod with trilinear filtering, clamp to edge and linear
+    mip interpolation; ``cell_coord`` in level-0 cells (x, y, z)."""
+    lod = float(np.clip(lod, 0.0, len(levels) - 1))
+    lo = int(np.floor(lod))
+    hi = min(lo + 1, len(levels) - 1)
+    f = lod - lo
+    a = _trilinear(levels[lo], cell_coord, levels[0].shape[0])
+    if f == 0.0 or hi == lo:
+        return a
+    return (1.0 - f) * a + f * _trilinear(levels[hi], cell_coord, levels[0].shape[0])
+
+
+def _trilinear(v: np.ndarray, cell_coord: np.ndarray, n0: int) -> np.ndarray:
+    n = v.shape[0]
+    c = np.asarray(cell_coord, dtype=np.float64) / n0 * n - 0.5
+    i0 = np.floor(c).astype(int)
+    f = c - i0
+    out = 0.0
+    for dz in (0, 1):
+        for dy in (0, 1):
+            for dx in (0, 1):
+                w = (f[0] if dx else 1 - f[0]) * (f[1] if dy else 1 - f[1]) * (f[2] if dz else 1 - f[2])
+                x, y, z = (np.clip(i0[0] + dx, 0, n - 1), np.clip(i0[1] + dy, 0, n - 1),
+                           np.clip(i0[2] + dz, 0, n - 1))
+                out = out + w * v[z, y, x]
+    return out
+
+
+def trace_pair(origin_world, direction, omega: float, volumes: dict, origin_grid, cell_size_m: float,
+               start_cells: float, receiver_is_object: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """RGB radiance arriving at ``origin_world`` along the cone ``direction``
+    in rho and in mu, marched together (``volumes``: mip chains of
+    "sigma_real", "sigma_object", "emission_real", "emission_delta").
+
+    rho: emission real + delta, extinction real + O; mu: real alone. A trace
+    stops adding once its transmittance is below T_MIN; the march ends when
+    both have, or at the volume's edge. On O's own receivers (``receiver_is_
+    object``) rho's extinction leaves O out: a cone starting on O would
+    otherwise be blocked by O's own cells at once."""
+    n = volumes["sigma_real"][0].shape[0]
+    s = cell_size_m
+    d = np.asarray(direction, dtype=np.float64)
+    toward = sh.basis(-d)  # the light travels from the cell towards the receiver
+    radiance = {"rho": np.zeros(3), "mu": np.zeros(3)}
+    transmittance = {"rho": 1.0, "mu": 1.0}
+    t = start_cells * s
+    sqrt_omega = np.sqrt(omega)
+    while max(transmittance.values()) >= T_MIN:
+        p = np.asarray(origin_world, dtype=np.float64) + t * d
+        cell = (p - origin_grid) / s
+        if np.any(cell < 0.0) or np.any(cell >= n):
+            break
+        footprint = max(t * sqrt_omega, s)
+        lod = np.log2(footprint / s)
+        dt = footprint
+        real = sample(volumes["emission_real"], cell, lod)  # (3, 4)
+        delta = sample(volumes["emission_delta"], cell, lod)
+        sigma_real = float(sample(volumes["sigma_real"], cell, lod))
+        sigma_object = 0.0 if receiver_is_object else float(sample(volumes["sigma_object"], cell, lod))
+        for name, coeffs, sigma in (("rho", real + delta, sigma_real + sigma_object), ("mu", real, sigma_real)):
+            if transmittance[name] >= T_MIN:
+                intensity = np.maximum(coeffs @ toward, 0.0)
+                radiance[name] = radiance[name] + transmittance[name] * intensity / s ** 3 * dt
+                transmittance[name] *= np.exp(-sigma * dt)
+        t += dt
+    return radiance["rho"], radiance["mu"]
+
+
+def tangent_frame(normal) -> np.ndarray:
+    """Rows: tangent, bitangent, normal (the same construction as the shader's)."""
+    n = np.asarray(normal, dtype=np.float64)
+    helper = np.array([0.0, 1.0, 0.0]) if abs(n[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    t = np.cross(helper, n)
+    t /= np.linalg.norm(t)
+    return np.stack([t, np.cross(n, t), n])
+
+
+def gather(position_world, normal, count: int, volumes: dict, origin_grid, cell_size_m: float,
+           start_cells: float, receiver_is_object: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(E_rho, E_mu): RGB irradiance at a receiver from the cone set about its normal."""
+    dirs, weights, omega = cone_set(count)
+    frame = tangent_frame(normal)
+    e_rho, e_mu = np.zeros(3), np.zeros(3)
+    for d_local, w in zip(dirs, weights):
+        rho, mu = trace_pair(position_world, d_local @ frame, omega, volumes, origin_grid, cell_size_m,
+                             start_cells, receiver_is_object)
+        e_rho += w * rho
+        e_mu += w * mu
+    return e_rho, e_mu

@@ -1,0 +1,228 @@
+"""Delta cone tracing: the GPU passes against the NumPy oracle (oracle/cones.py),
+the cones' radiometry against analytic answers, and the method's physics."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from deltafield.cli import main
+from deltafield.gpu.lpv import LPVGrid, SHVolumes
+from deltafield.gpu.passes.cone_gather import ConeGatherPass
+from deltafield.gpu.passes.downsample import DownsamplePass, mip_texture
+from deltafield.gpu.passes.gbuffer import GBufferPass
+from deltafield.gpu.passes.publish import PublishPass
+from deltafield.methods import open_renderer
+from deltafield.methods.dvct import ConeVolumes
+from deltafield.oracle import cones, sh
+from deltafield.scene.demo import demo_scene
+from deltafield.scene.settings import Settings
+
+RES = 8
+CELL = 0.1
+ORIGIN = np.array([-0.4, 0.0, -0.4])
+
+
+def _empty_volumes(n, emission_delta=None, emission_real=None, sigma_real=None, sigma_object=None):
+    zero = np.zeros((n, n, n))
+    zero_sh = np.zeros((n, n, n, 3, 4))
+    return {"sigma_real": cones.mip_chain(zero if sigma_real is None else sigma_real),
+            "sigma_object": cones.mip_chain(zero if sigma_object is None else sigma_object),
+            "emission_real": cones.mip_chain(zero_sh if emission_real is None else emission_real),
+            "emission_delta": cones.mip_chain(zero_sh if emission_delta is None else emission_delta)}
+
+
+def test_cone_sets_tile_the_hemisphere_and_a_uniform_sky_gives_pi_l():
+    for count in cones.CONE_COUNTS:
+        dirs, weights, omega = cones.cone_set(count)
+        assert np.allclose(np.linalg.norm(dirs, axis=1), 1.0) and np.all(dirs[:, 2] > 0)
+        assert weights.sum() == pytest.approx(np.pi, rel=1e-12)
+        assert omega * count == pytest.approx(2 * np.pi)
+    with pytest.raises(ValueError, match="one of"):
+        cones.cone_set(7)
+
+
+def test_mip_chain_keeps_the_mean_and_a_planes_optical_depth():
+    rng = np.random.default_rng(1)
+    v = rng.uniform(size=(8, 8, 8))
+    levels = cones.mip_chain(v)
+    assert [lv.shape[0] for lv in levels] == [8, 4, 2, 1]
+    assert all(lv.mean() == pytest.approx(v.mean()) for lv in levels)
+    # A wall one cell thick (coverage 1/2: isotropic) blocks half the light at every level.
+    wall = np.zeros((8, 8, 8))
+    wall[:, :, 3] = cones.extinction(0.5, CELL)
+    for lv, size in zip(cones.mip_chain(wall), (1, 2, 4, 8)):
+        depth = lv[0, 0, :].sum() * CELL * size
+        assert np.exp(-depth) == pytest.approx(0.5, rel=1e-9)
+
+
+@pytest.mark.parametrize("distance_cells", [4, 8])
+def test_an_emitting_plane_gives_its_form_factors_irradiance(distance_cells):
+    """A plane of VPLs facing the receiver (exitance phi / s^2): the cones' irradiance
+    against the sum of phi/pi cos cos / r^2 over its cells. Measured for 16 cones:
+    0.91 at 4 cells, 1.12 at 8 (9 cones: 1.03, 1.01)."""
+    n = 32
+    em = np.zeros((n, n, n, 3, 4))
+    z = 2 + distance_cells
+    em[z] = sh.vpl_coeffs(np.ones(3), np.array([0.0, 0.0, -1.0]))
+    x = (np.array([16, 16, 2]) + 0.5) * CELL
+    cy, cx = np.meshgrid(np.arange(n) + 0.5, np.arange(n) + 0.5, indexing="ij")
+    d = np.stack([cx * CELL - x[0], cy * CELL - x[1], np.full_like(cx, (z + 0.5) * CELL - x[2])], -1)
+    r2 = (d ** 2).sum(-1)
+    cos = d[..., 2] / np.sqrt(r2)
+    want = (cos * cos / (np.pi * r2)).sum()
+    e_rho, e_mu = cones.gather(x, np.array([0.0, 0.0, 1.0]), 16, _empty_volumes(n, emission_delta=em),
+                               np.zeros(3), CELL, 1.0)
+    assert not e_mu.any()
+    assert e_rho[0] == pytest.approx(want, rel=0.15)
+
+
+def test_an_occluder_in_rho_blocks_the_real_light_behind_it():
+    """A real emitting plane, and O's wall (coverage 1/2) between it and the
+    receiver: rho gets what the wall lets through. A slab lets exp(-ln 2 / cos)
+    through at each angle: 0.445 of this plane's light; the cones let 0.344
+    through (measured: sampling the wall's coarser levels a footprint apart
+    over-counts its optical depth by about a third on oblique cones)."""
+    n = 16
+    real = np.zeros((n, n, n, 3, 4))
+    real[10] = sh.vpl_coeffs(np.ones(3), np.array([0.0, 0.0, -1.0]))
+    wall = np.zeros((n, n, n))
+    wall[5] = cones.extinction(0.5, CELL)
+    x = (np.array([8, 8, 1]) + 0.5) * CELL
+    e_rho, e_mu = cones.gather(x, np.array([0.0, 0.0, 1.0]), 16,
+                               _empty_volumes(n, emission_real=real, sigma_object=wall), np.zeros(3), CELL, 1.0)
+    assert e_mu[0] > 0
+    assert e_rho[0] / e_mu[0] == pytest.approx(0.445, abs=0.12)
+    # Without O's wall the two traces are the same: exactly no delta.
+    e_rho, e_mu = cones.gather(x, np.array([0.0, 0.0, 1.0]), 16, _empty_volumes(n, emission_real=real),
+                               np.zeros(3), CELL, 1.0)
+    assert np.array_equal(e_rho, e_mu)
+
+
+def _gpu_volumes(ctx, vol):
+    n = vol["sigma_real"][0].shape[0]
+    down = DownsamplePass(ctx)
+    sigma = {}
+    for name in ("sigma_real", "sigma_object"):
+        sigma[name] = mip_texture(ctx, n, 1, name, vol[name][0].astype("f4").tobytes())
+        down.run(texture=sigma[name])
+    emission = {}
+    for name in ("emission_real", "emission_delta"):
+        emission[name] = SHVolumes(ctx, n, 1, name, mipmapped=True)
+        emission[name].upload([vol[name][0]])
+        PublishPass(ctx).run(unpropagated=None, volumes=emission[name])
+        for tex in emission[name].textures[0]:
+            down.run(texture=tex)
+    return ConeVolumes(sigma["sigma_real"], sigma["sigma_object"], emission["emission_real"],
+                       emission["emission_delta"])
+
+
+def test_cone_gather_matches_the_oracle(ctx):
+    rng = np.random.default_rng(5)
+    n = RES
+    sparse = rng.uniform(size=(n, n, n)) < 0.3
+    vol = _empty_volumes(n, emission_real=rng.uniform(0, 1, (n, n, n, 3, 4)) * sparse[..., None, None],
+                         emission_delta=rng.normal(0, 0.3, (n, n, n, 3, 4)) * sparse[..., None, None],
+                         sigma_real=rng.uniform(0, 6, (n, n, n)) * (rng.uniform(size=(n, n, n)) < 0.2),
+                         sigma_object=rng.uniform(0, 6, (n, n, n)) * (rng.uniform(size=(n, n, n)) < 0.2))
+    volumes = _gpu_volumes(ctx, vol)
+    # A 4 x 2 G-buffer of receivers: random points and normals, the last row on O.
+    size = (4, 2)
+    points = ORIGIN + rng.uniform(1.5, n - 1.5, (2, 4, 3)) * CELL
+    normals = rng.normal(size=(2, 4, 3))
+    normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+    gpass = GBufferPass(ctx)
+    gbuffer = gpass.make_targets(size, "test")
+    gbuffer.pos_id.write(np.concatenate([points, np.ones((2, 4, 1))], -1).astype("f4").tobytes())
+    gbuffer.normal.write(np.concatenate([normals, np.zeros((2, 4, 1))], -1).astype("f4").tobytes())
+    is_object = np.zeros((2, 4, 1))
+    is_object[1] = 1.0
+    gbuffer.albedo.write(np.concatenate([np.ones((2, 4, 3)), is_object], -1).astype("f4").tobytes())
+    direct = ctx.texture(size, 4, dtype="f4")
+    gather = ConeGatherPass(ctx)
+    targets = gather.make_targets(size, direct, 1)
+    targets.into_direct.clear(0.0, 0.0, 0.0, 0.0)
+    grid = LPVGrid(ORIGIN, CELL, n)
+    for count in (9, 16):
+        targets.into_direct.clear(0.0, 0.0, 0.0, 0.0)
+        gather.run(gbuffer=gbuffer, grid=grid, volumes=volumes, targets=targets, cone_count=count, start_cells=1.0)
+        got = np.frombuffer(targets.gather.read(), np.float32).reshape(2, 4, 4)[..., :3]
+        want = np.zeros((2, 4, 3))
+        for j in range(2):
+            for i in range(4):
+                e_rho, e_mu = cones.gather(points[j, i], normals[j, i], count, vol, ORIGIN, CELL, 1.0,
+                                           receiver_is_object=bool(is_object[j, i, 0]))
+                want[j, i] = e_rho if is_object[j, i, 0] else e_rho - e_mu
+        assert np.abs(want).max() > 0
+        assert np.abs(got - want).max() < 1e-4 * np.abs(want).max()
+        # The direct-irradiance target got the same, added.
+        assert np.allclose(np.frombuffer(direct.read(), np.float32).reshape(2, 4, 4)[..., :3], got)
+
+
+TINY = Settings(method="dvct", lpv_resolution=16, rsm_resolution=128, dvct_gather_scale=1)
+
+
+def _tiny(**settings):
+    scene = demo_scene(96, 72, dataclasses.replace(TINY, **settings))
+    return scene
+
+
+def test_without_object_the_delta_is_exactly_zero(ctx):
+    scene = _tiny()
+    scene.synthetic = []
+    with open_renderer(scene, ctx) as renderer:
+        renderer.render_frame()
+        images = renderer.images()
+        assert not renderer.read("cone_gather").any()
+    assert np.array_equal(images.composite, images.background)
+    assert np.array_equal(images.delta_only, images.background)
+
+
+def test_the_sphere_tints_the_table_and_its_shadow_removes_bounce(ctx):
+    """The yellow sphere's bounce on the table beside its lit side is positive and
+    yellow (red, green >> blue); the cone gather under it (O's shadow, where O
+    blocks the card's bounce and the table no longer reflects) is negative."""
+    with open_renderer(_tiny(), ctx) as renderer:
+        renderer.render_frame()
+        gather = renderer.read("cone_gather")
+        pos_id = renderer.read("gbuffer.pos_id")
+        albedo = renderer.read("gbuffer.albedo")
+    table = (pos_id[..., 3] == 1) & (albedo[..., 3] < 0.5)
+    sphere = [m for m in renderer.scene.synthetic][0]
+    lo, hi = sphere.bounds_world()
+    centre = 0.5 * (lo + hi)
+    radius = 0.5 * (hi - lo)[0]
+    d = pos_id[..., :3] - centre
+    near = table & (np.hypot(d[..., 0], d[..., 2]) < 2.0 * radius)
+    light = -np.asarray(renderer.scene.lights[0].direction_world)
+    lit_side = near & ((d[..., 0] * light[0] + d[..., 2] * light[2]) > 0.5 * radius)
+    shadow_side = near & ((d[..., 0] * light[0] + d[..., 2] * light[2]) < -0.5 * radius)
+    assert lit_side.sum() > 20 and shadow_side.sum() > 20
+    bounce = gather[lit_side].mean(axis=0)
+    assert bounce[0] > 0 and bounce[1] > 0 and bounce[2] < 0.5 * min(bounce[0], bounce[1])
+    assert gather[shadow_side].mean() < 0
+
+
+def test_reduced_resolution_gather_stays_close(ctx):
+    images = {}
+    for scale in (1, 4):
+        with open_renderer(_tiny(dvct_gather_scale=scale), ctx) as renderer:
+            renderer.render_frame()
+            images[scale] = renderer.images()
+    real = ~images[1].mask
+    delta1 = images[1].composite - images[1].background
+    delta4 = images[4].composite - images[4].background
+    err = np.abs(delta4 - delta1)[real].sum() / np.abs(delta1)[real].sum()
+    assert err < 0.15, f"upsampled delta off by {err:.3f} of the full-resolution one"
+
+
+@pytest.mark.parametrize("option,value", [("--dvct-cones", "7"), ("--dvct-start-cells", "0.1"),
+                                          ("--dvct-gather-scale", "3")])
+def test_bad_dvct_settings_are_one_line_errors(tmp_path, capsys, option, value):
+    out = tmp_path / "out"
+    assert main(["demo", "--out", str(out), "--method", "dvct", option, value]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("deltafield: error: " + option)
+    assert not out.exists()
