@@ -4,11 +4,10 @@ the files of the command-line contract, benchmark it."""
 from __future__ import annotations
 
 import dataclasses
-import statistics
 
 from .errors import InputError
-from .gpu.context import create_context
-from .methods import STAGES, open_renderer
+from .evaluation.timing import time_frames
+from .methods import open_renderer
 from .methods.registry import methods_using, unused_settings
 from .outputs import frame_files, timings_record
 from .scene.model import Scene
@@ -52,14 +51,10 @@ def benchmark(scene: Scene, frames: int = 30, warmup: int = 3) -> dict:
     """Median GPU milliseconds per stage over ``frames`` frames after ``warmup``."""
     if frames < 20:
         raise InputError(f"--frames: at least 20 frames are needed for a median, got {frames}")
-    with open_renderer(scene, create_context()) as renderer:
-        for _ in range(warmup):
-            renderer.render_frame()
-        runs = [renderer.render_frame() for _ in range(frames)]
-        medians = {stage: statistics.median(run[stage] for run in runs) for stage in STAGES}
-        totals = [sum(run.values()) for run in runs]
-        record = timings_record(renderer.renderer, scene.settings, medians)
-        record["total_ms"] = round(statistics.median(totals), 4)
+    with open_renderer(scene) as renderer:  # its own context, released with it
+        timing = time_frames(renderer, frames, warmup)
+        record = timings_record(renderer.renderer, scene.settings, timing.median_stages_ms)
+        record["total_ms"] = round(timing.median_ms, 4)
         record["frames"] = frames
         record["resolution"] = [scene.camera.width, scene.camera.height]
         record["static_ms"] = {"lpv_mu": round(renderer.static_ms, 4)}
