@@ -8,19 +8,22 @@ clamped to the level's edge):
   share of its cross-section a surface covers, averaged over directions) has
   sigma = -ln(1 - alpha) / s, so the transmittance through it is 1 - alpha.
   Averaging extinction keeps a plane's optical depth at every level (a wall
-  seen through a coarse cell still blocks what it blocks through fine ones);
+  seen through a coarse cell still blocks what it blocks through fine ones).
+  (A directional opacity, a floor blocking only what crosses it, measured
+  worse: trilinear filtering spreads an opaque floor into the cells where its
+  own receivers' cones start and its own VPLs sit; docs/evaluation.md);
 * emission: the SH coefficients c (RGB x 4) of the intensity of the light a
   cell's surfaces send out (VPLs, Phi/pi clamped_cos(n), as the LPV injects
-  them); c / s^3 is an intensity density, whose line integral along a cone is
-  the cone's radiance (a cell of intensity I seen across its footprint D^2
-  gives I / D^2).
+  them), read as one clamped-cosine lobe (:func:`lobe_intensity`); intensity
+  over s^3 is a density, whose line integral along a cone is the cone's
+  radiance (a cell of intensity I seen across its footprint D^2 gives I / D^2).
 
 A cone from x along d with solid angle Omega has the footprint D(t) = t
 sqrt(Omega) at distance t (D^2 = Omega t^2: its cross-section), is sampled at
 the mip level whose cells are D wide (lod = log2(D / s), at least 0), and
 advances by one footprint, D, each step (at least one cell). Along it
 
-    L += T * max(0, <c(p), Y(-d)>) / s^3 * dt,    T *= exp(-sigma(p) dt),
+    L += T * I(c(p), -d) / s^3 * dt,    T *= exp(-sigma(p) dt),
 
 starting ``start_cells`` cells from x and ending where the cone leaves the
 volume or T < T_MIN. Each cone is marched once for rho (the real scene's
@@ -127,7 +130,7 @@ def trace_pair(origin_world, direction, omega: float, volumes: dict, origin_grid
     n = volumes["sigma_real"][0].shape[0]
     s = cell_size_m
     d = np.asarray(direction, dtype=np.float64)
-    toward = sh.basis(-d)  # the light travels from the cell towards the receiver
+    toward = -d  # the light travels from the cell towards the receiver
     radiance = {"rho": np.zeros(3), "mu": np.zeros(3)}
     transmittance = {"rho": 1.0, "mu": 1.0}
     t = start_cells * s
@@ -146,11 +149,21 @@ def trace_pair(origin_world, direction, omega: float, volumes: dict, origin_grid
         sigma_object = 0.0 if receiver_is_object else float(sample(volumes["sigma_object"], cell, lod))
         for name, coeffs, sigma in (("rho", real + delta, sigma_real + sigma_object), ("mu", real, sigma_real)):
             if transmittance[name] >= T_MIN:
-                intensity = np.maximum(coeffs @ toward, 0.0)
+                intensity = lobe_intensity(coeffs, toward)
                 radiance[name] = radiance[name] + transmittance[name] * intensity / s ** 3 * dt
                 transmittance[name] *= np.exp(-sigma * dt)
         t += dt
     return radiance["rho"], radiance["mu"]
+
+
+def lobe_intensity(coeffs: np.ndarray, toward: np.ndarray) -> np.ndarray:
+    """Intensity (RGB) a cell sends along ``toward``: its emitters as one clamped-
+    cosine lobe, I = max(0, m . w) / pi with m = sum(Phi n), read from the SH
+    coefficients' band 1 (each VPL is Phi/pi (COS0, COS1 n)). The two-band
+    evaluation <c, Y(w)> would send a third of the peak along the surface and
+    some behind it, so that surfaces light themselves; this lobe sends nothing
+    at grazing angles and keeps the flux of aligned emitters exactly."""
+    return np.maximum(coeffs[..., 1:4] @ np.asarray(toward, dtype=np.float64) / sh.CLAMPED_COS_1, 0.0)
 
 
 def tangent_frame(normal) -> np.ndarray:

@@ -25,9 +25,13 @@ mat3 tangent_frame(vec3 n) {
     return mat3(t, cross(n, t), n);   // columns: local x, y, z in world space
 }
 
-vec3 emission(sampler3D r, sampler3D g, sampler3D b, vec3 uvw, float lod, vec4 toward) {
-    return vec3(dot(textureLod(r, uvw, lod), toward), dot(textureLod(g, uvw, lod), toward),
-                dot(textureLod(b, uvw, lod), toward));
+// The band-1 part of a cell's coefficients along ``toward``, over SH_COS1: with
+// max(0, .) the intensity of its emitters as one clamped-cosine lobe
+// (oracle/cones.py: lobe_intensity). The two-band evaluation would send light
+// along the surface and behind it.
+vec3 emission(sampler3D r, sampler3D g, sampler3D b, vec3 uvw, float lod, vec3 toward) {
+    return vec3(dot(textureLod(r, uvw, lod).yzw, toward), dot(textureLod(g, uvw, lod).yzw, toward),
+                dot(textureLod(b, uvw, lod).yzw, toward)) / SH_COS1;
 }
 
 // The delta's indirect irradiance at a receiver (x, n): E_rho - E_mu on real
@@ -41,7 +45,7 @@ vec3 cone_delta_irradiance(vec3 x, vec3 n, bool object_receiver) {
     vec3 e_rho = vec3(0.0), e_mu = vec3(0.0);
     for (int k = 0; k < u_cone_count; ++k) {
         vec3 d = frame * u_cones[k].xyz;
-        vec4 toward = sh_basis(-d);
+        vec3 toward = -d;
         vec3 l_rho = vec3(0.0), l_mu = vec3(0.0);
         float t_rho = 1.0, t_mu = 1.0;
         float t = u_start_cells * s;
