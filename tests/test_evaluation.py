@@ -28,7 +28,8 @@ SPP = 4
 TINY = {"lpv": 8, "rsm": 64}  # configured()'s volume and RSM size for the tiny scene
 TINY_PLAN = Plan(dir_vpls=(16,), lpv_resolutions=(8,), propagation_steps=(4,), blocked_steps=(4,), lpv=8, steps=4,
                  rsm_resolution=64, frames=2, warmup=1, duel_vpls=(1, 16), duel_rounds=1, shown_vpls=16,
-                 budget_vpls=16, flicker_frames=2, flicker_spp=SPP)
+                 budget_vpls=16, flicker_frames=2, flicker_spp=SPP,
+                 dvct=(("dvct", ()), ("dvct 9 cones", (("dvct_cones", 9),))))
 
 
 def tiny_scene():
@@ -255,10 +256,10 @@ def test_evaluate_scene_scores_every_setting_of_the_plan(evaluated):
     ev, res = evaluated
     labels = [r["label"] for r in res["rows"]]
     eq = res["dir_equal_time_vpls"]
-    assert labels[:7] == ["dr", "dir 16 VPLs", "dlpv 8^3 4 steps", "dlpv_sm 8^3 4 steps", "dlpv paper 8^3 4 steps",
-                          "dlpv_sm paper 8^3 4 steps", "dlpv +blocked 8^3 4 steps"]
-    assert labels[7] == "dlpv_sm +blocked 8^3 4 steps"
-    assert labels[8] == f"dir {eq['frame']} VPLs (= dlpv frame time)" and 1 <= eq["gpu"] <= 4096
+    assert labels[:9] == ["dr", "dir 16 VPLs", "dlpv 8^3 4 steps", "dlpv_sm 8^3 4 steps", "dlpv paper 8^3 4 steps",
+                          "dlpv_sm paper 8^3 4 steps", "dvct", "dvct 9 cones", "dlpv +blocked 8^3 4 steps"]
+    assert labels[9] == "dlpv_sm +blocked 8^3 4 steps"
+    assert labels[10] == f"dir {eq['frame']} VPLs (= dlpv frame time)" and 1 <= eq["gpu"] <= 4096
     assert set(res["timing_duel"]) == {"dlpv", "1", "16"}
     for r in res["rows"]:
         assert 0 < r["ms"] <= r["median_ms"] and math.isfinite(r["relative_delta_error"])
@@ -267,14 +268,14 @@ def test_evaluate_scene_scores_every_setting_of_the_plan(evaluated):
     assert res["rows"][0]["indirect_error"] == pytest.approx(1.0)
     assert set(res["flicker"]) == {"dr", "dir 16", f"dir {eq['frame']} (= dlpv frame time)",
                                    f"dir {eq['gpu']} (= dlpv GPU time)", "dlpv 8^3 4", "dlpv paper 8^3 4",
-                                   "dlpv_sm 8^3 4"}
+                                   "dlpv_sm 8^3 4", "dvct"}
     assert "indirect_flicker" not in res["flicker"]["dr"] and res["flicker"]["dlpv 8^3 4"]["indirect_flicker"] > 0
     parts = res["reference_parts"]
     total = sum(parts[k]["sum"] for k in ("direct (max_depth 2)", "blocked and removed bounce", "O's own bounce"))
     assert total == pytest.approx(parts["total"]["sum"], rel=1e-4)
     for v in res["budget"].values():
         assert v["direct"] + v["removed bounce"] + v["O's own bounce"] == pytest.approx(v["total"], rel=1e-4)
-    assert set(res["_parts"]) == {"reference", "dir 16", "dlpv_sm", "dlpv_sm paper"}
+    assert set(res["_parts"]) == {"reference", "dir 16", "dlpv_sm", "dlpv_sm paper", "dvct"}
     record = report.results_record([res], "gl", "abc1234", True)
     assert not any(k.startswith("_") for k in record["scenes"][0])
     json.dumps(record, default=float)

@@ -9,6 +9,8 @@ of a :class:`Plan` against the scene's path-traced references.
   dlpv_sm with ``blocked_bounce`` at ``blocked_steps``;
 * scores: :func:`deltafield.evaluation.metrics.compare`, plus the error of the
   indirect part alone (method delta - dr delta against ref depth-3 - depth-2);
+* dvct at its defaults and at the sweep of ``Plan.dvct`` (cones, gather
+  resolution, volume size and resolution);
 * flicker: lights orbiting ``flicker_degrees`` in ``flicker_frames`` frames;
 * the delta budget: direct, the bounce O removes or blocks, O's own bounce.
 
@@ -49,6 +51,11 @@ class Plan:
     flicker_degrees: float = 10.0
     flicker_frames: int = 11
     flicker_spp: int = 1024
+    # dvct at its defaults (the first) and at the other settings of the sweep.
+    dvct: tuple[tuple[str, tuple], ...] = (
+        ("dvct", ()), ("dvct 9 cones", (("dvct_cones", 9),)), ("dvct 32 cones", (("dvct_cones", 32),)),
+        ("dvct full-res gather", (("dvct_gather_scale", 1),)), ("dvct volume x8", (("volume_scale", 8.0),)),
+        ("dvct 64^3", (("lpv", 64),)))
 
     def __post_init__(self):
         if self.lpv not in self.lpv_resolutions or self.steps not in self.propagation_steps:
@@ -132,6 +139,12 @@ def evaluate_scene(ev: EvalScene, plan: Plan = Plan(), log: Callable[[str], None
         add(f"{sm_tag} {p.lpv}^3 {p.steps} steps", "dlpv_sm", f"{p.lpv}^3/{p.steps}", r, dr_delta,
             lpv=p.lpv, steps=p.steps, occlusion=occlusion)
         keep[f"{tag}_sm"] = r.delta
+    # Delta cone tracing, at its defaults and the sweep.
+    for label, setting in p.dvct:
+        r = run(cfg(scene, "dvct", **dict(setting)))
+        add(label, "dvct", ", ".join(f"{k} {v}" for k, v in setting), r, dr_delta, **dict(setting))
+        if label == "dvct":
+            keep["dvct"] = r.delta
     # The bounce O blocks between real surfaces (blocked_bounce).
     for method in ("dlpv", "dlpv_sm"):
         for steps in p.blocked_steps:
@@ -176,7 +189,8 @@ def _flicker(ev: EvalScene, p: Plan, cfg, equal: dict, log) -> dict:
                       (f"dir {equal['gpu']} (= dlpv GPU time)", cfg(scene, "dir", vpls=equal["gpu"])),
                       (f"dlpv {volume}", cfg(scene, "dlpv", steps=p.steps)),
                       (f"dlpv paper {volume}", cfg(scene, "dlpv", steps=p.steps, occlusion=False)),
-                      (f"dlpv_sm {volume}", cfg(scene, "dlpv_sm", steps=p.steps))):
+                      (f"dlpv_sm {volume}", cfg(scene, "dlpv_sm", steps=p.steps)),
+                      ("dvct", cfg(scene, "dvct"))):
         flick[label] = sequence_flicker(sc, p.flicker_degrees, p.flicker_frames, dr_deltas=dr_deltas, reference=orbit)
         if dr_deltas is None:
             dr_deltas = flick[label]["deltas"]
@@ -202,7 +216,8 @@ def _budget(ev: EvalScene, p: Plan, cfg, dr_delta) -> tuple[dict, dict]:
     dr_sum = total(dr_delta)
     for label, method, setting in ((f"dir {p.budget_vpls}", "dir", {"vpls": p.budget_vpls}),
                                    ("dlpv_sm", "dlpv_sm", {"steps": p.steps, "occlusion": True}),
-                                   ("dlpv_sm paper", "dlpv_sm", {"steps": p.steps, "occlusion": False})):
+                                   ("dlpv_sm paper", "dlpv_sm", {"steps": p.steps, "occlusion": False}),
+                                   ("dvct", "dvct", {})):
         normal = run_config(cfg(ev.scene, method, **setting), frames=1, warmup=0)
         dark = run_config(cfg(black_scene, method, **setting), frames=1, warmup=0)
         parts_images[label] = (normal.delta - dark.delta, dark.delta - dr_delta)

@@ -22,15 +22,16 @@ DPI = 100
 # Line colours of the method families (RGB).
 COLOURS = {"dr": "#000000", "dir": "#145ac8", "dlpv": "#e67814", "dlpv paper": "#c82828", "dlpv_sm": "#28a028",
            "dlpv_sm paper": "#145a14", "perfect": "#8c8c8c", "dlpv +blocked": "#c828c8",
-           "dlpv_sm +blocked": "#8c008c"}
+           "dlpv_sm +blocked": "#8c008c", "dvct": "#00a0a0"}
 LEGEND = (("dr", "dr (square)"), ("dir", "dir, VPLs labelled"),
           ("dlpv", "dlpv, O occludes (circle size: 16/32/64^3)"), ("dlpv paper", "dlpv paper (no O occlusion)"),
           ("dlpv_sm", "dlpv_sm (diamond)"), ("dlpv_sm paper", "dlpv_sm paper"),
           ("dlpv +blocked", "dlpv +blocked bounce"), ("dlpv_sm +blocked", "dlpv_sm +blocked bounce"),
+          ("dvct", "dvct (triangle: default, then its sweep)"),
           ("perfect", "perfect shadows-only (dashed)"))
 MS_TICKS = (1, 3, 10, 30, 100, 300, 1000, 3000, 10000)
 DELTA_COLUMNS = ("reference", "perfect dr", "dr", "dir equal frame time", "dir equal gpu time", "dlpv", "dlpv paper",
-                 "dlpv_sm")
+                 "dlpv_sm", "dvct")
 GREY = 0.35  # O's pixels in a delta tile
 
 
@@ -95,6 +96,8 @@ def error_vs_ms(results: list[dict], path: str | Path) -> None:
                                 color=colour)
                 elif r["method"] == "dlpv_sm":
                     ax.plot(x, y, "D", color=colour, markersize=6)
+                elif r["method"] == "dvct":
+                    ax.plot(x, y, "^", color=colour, markersize=8 if r["label"] == "dvct" else 5)
                 else:
                     ax.plot(x, y, "o", markerfacecolor="none", markeredgecolor=colour,
                             markersize={16: 5, 32: 8, 64: 11}.get(r.get("lpv"), 8))
@@ -158,15 +161,15 @@ def _image_grid(rows: list[tuple[str, list[tuple[np.ndarray, str]]]], path: str 
 
 
 def delta_figure(results: list[dict], path: str | Path) -> None:
-    """Rows: scenes; columns: the deltas of DELTA_COLUMNS (one scale per scene:
-    the reference's |delta| at its 99.5th percentile)."""
+    """Rows: scenes; columns: the deltas of DELTA_COLUMNS that the results hold
+    (one scale per scene: the reference's |delta| at its 99.5th percentile)."""
     rows = []
     for res in results:
         imgs = res["_images"]
         mask = imgs["mask"]
         scale = _scale(imgs["reference"], ~mask)
         tiles = []
-        for c in DELTA_COLUMNS:
+        for c in (c for c in DELTA_COLUMNS if c in imgs):
             label = c
             if c.startswith("dir equal"):
                 kind = c.split()[2]
@@ -179,7 +182,7 @@ def delta_figure(results: list[dict], path: str | Path) -> None:
 def parts_figure(results: list[dict], path: str | Path) -> None:
     """Rows: scenes; columns: O's own bounce (run - run with O black) and the
     bounce O removes or blocks (run with O black - its direct delta), for the
-    reference, dlpv_sm and dir (one scale per scene: the reference's removed
+    reference, dlpv_sm, dir and dvct (one scale per scene: the reference's removed
     bounce at its 99.5th percentile)."""
     rows = []
     for res in results:
@@ -189,6 +192,6 @@ def parts_figure(results: list[dict], path: str | Path) -> None:
         scale = _scale(parts["reference"][1], ~mask)
         tiles = [(delta_tile(parts[key][which], mask, scale), f"{key}:\n{what}")
                  for which, what in ((0, "O's own bounce"), (1, "bounce O removes/blocks"))
-                 for key in ("reference", "dlpv_sm", dir_key)]
+                 for key in ("reference", "dlpv_sm", dir_key, "dvct") if key in parts]
         rows.append((res["scene"], tiles))
     _image_grid(rows, path, "delta parts: red darker, green brighter (sqrt scale, one per scene); O grey")

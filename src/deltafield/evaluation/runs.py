@@ -27,14 +27,15 @@ MAX_VPLS = 4096
 
 
 def configured(scene, method: str, *, lpv: int = LPV_RESOLUTION, rsm: int = RSM_RESOLUTION, steps: int | None = None,
-               occlusion: bool | None = None, blocked: bool | None = None, vpls: int | None = None):
+               occlusion: bool | None = None, blocked: bool | None = None, vpls: int | None = None, **settings):
     """``scene`` set to ``method`` at one evaluation setting, validated by the
     scene schema (:func:`deltafield.api.apply_overrides`). The volume methods
     get VOLUME_DEFAULTS for what is not given; giving a setting the method
     does not read (``steps`` for dr, ``vpls`` for dlpv, ...) is an InputError.
-    ``vpls`` None leaves dir at the scene's ``dir_vpls``."""
+    ``vpls`` None leaves dir at the scene's ``dir_vpls``; ``settings``: any
+    other setting by its name (``dvct_cones=9``)."""
     overrides = {"method": method, "lpv_resolution": lpv, "rsm_resolution": rsm, "propagation_steps": steps,
-                 "object_occlusion": occlusion, "blocked_bounce": blocked, "dir_vpls": vpls}
+                 "object_occlusion": occlusion, "blocked_bounce": blocked, "dir_vpls": vpls, **settings}
     own = get_method(method).settings
     for name, default in VOLUME_DEFAULTS.items():
         if name in own and overrides[name] is None:
