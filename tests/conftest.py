@@ -1,10 +1,13 @@
-"""Shared fixtures: one GL context for the session, checked for errors around each test."""
+"""Shared fixtures: one GL context for the session, checked for errors around each
+test, the command-line runner, and Mitsuba. Plain helpers (paths, the ../shared
+skip, small scenes, the TOML writer) are in ``helpers.py``."""
 
 from __future__ import annotations
 
 import pytest
 
 from deltafield.gpu.context import activate, create_context
+from helpers import Cli
 
 
 @pytest.fixture(scope="session")
@@ -22,3 +25,22 @@ def ctx(gl_context):
     yield gl_context
     activate(gl_context)
     assert gl_context.error == "GL_NO_ERROR", "the test left a GL error"
+
+
+@pytest.fixture
+def cli(capsys) -> Cli:
+    """``cli("render", scene, "--out", out)``: ``deltafield.cli.main`` in-process,
+    returning its code, stdout and stderr (``.err_lines``); ``cli.in_fresh_process(...,
+    ENV=value)`` runs it in a child process instead."""
+    return Cli(capsys)
+
+
+@pytest.fixture(scope="module")
+def mi():
+    """The mitsuba module with the project's variant selected; skips without Mitsuba."""
+    from deltafield.reference.render import configure_llvm_library, select_variant
+
+    configure_llvm_library()  # before the first import of drjit, which reads DRJIT_LIBLLVM_PATH
+    mitsuba = pytest.importorskip("mitsuba")
+    select_variant()
+    return mitsuba

@@ -13,14 +13,13 @@ from __future__ import annotations
 
 import copy
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from deltafield.cli import main
 from deltafield.imageio import encode_exr, encode_png
+from helpers import OUTPUT_FILES, to_toml, write_toml
 
 W, H = 64, 48
 
@@ -69,60 +68,8 @@ BASE: dict = {
     "settings": {"lpv_resolution": 8, "propagation_steps": 8, "rsm_resolution": 64},
 }
 
-OUTPUT_FILES = {"composite.png", "composite.exr", "delta.exr", "mask.png", "no_illumination.png", "relit.png",
-                "delta_only.png", "volume.png", "timings.json"}
-
-
-# -- a small TOML writer (tomllib reads only) -------------------------------------------------
-
-def _value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {_value(x)}" for k, x in v.items()) + " }"
-    raise TypeError(type(v))
-
-
-def to_toml(doc: dict) -> str:
-    """Top-level keys, then one ``[table]`` per dict, one ``[[table]]`` per list of dicts.
-    Dicts inside a table are written inline. One key per line."""
-    lines: list[str] = []
-    tables, arrays = {}, {}
-    for key, value in doc.items():
-        if isinstance(value, dict):
-            tables[key] = value
-        elif isinstance(value, list) and value and all(isinstance(x, dict) for x in value):
-            arrays[key] = value
-        else:
-            lines.append(f"{key} = {_value(value)}")
-    for key, table in tables.items():
-        lines += ["", f"[{key}]"] + [f"{k} = {_value(v)}" for k, v in table.items()]
-    for key, items in arrays.items():
-        for item in items:
-            lines += ["", f"[[{key}]]"] + [f"{k} = {_value(v)}" for k, v in item.items()]
-    return "\n".join(lines) + "\n"
-
-
 def base() -> dict:
     return copy.deepcopy(BASE)
-
-
-def write_scene(tmp_path: Path, doc: dict | str, name: str = "scene.toml") -> Path:
-    path = tmp_path / name
-    path.write_text(doc if isinstance(doc, str) else to_toml(doc), encoding="utf-8")
-    return path
 
 
 def line_of(path: Path, needle: str) -> int:
@@ -134,12 +81,11 @@ def line_of(path: Path, needle: str) -> int:
 
 # -- running the command ------------------------------------------------------------------------
 
-def run_bad(capsys, tmp_path: Path, scene: Path | str, *extra: str) -> str:
+def run_bad(cli, tmp_path: Path, scene: Path | str, *extra: str) -> str:
     """Run ``deltafield render`` on a bad scene; check the error contract; return the line."""
     out = tmp_path / "out"
-    capsys.readouterr()  # drop anything captured so far
-    rc = main(["render", str(scene), "--out", str(out), *extra])
-    captured = capsys.readouterr()
+    captured = cli("render", scene, "--out", out, *extra)
+    rc = captured.rc
     assert rc == 2, f"return code {rc}; stderr: {captured.err!r}"
     assert "Traceback" not in captured.err and "Traceback" not in captured.out
     lines = captured.err.splitlines()
@@ -149,23 +95,23 @@ def run_bad(capsys, tmp_path: Path, scene: Path | str, *extra: str) -> str:
     return lines[0]
 
 
-def run_bad_doc(capsys, tmp_path: Path, doc: dict | str, *extra: str) -> tuple[str, Path]:
-    path = write_scene(tmp_path, doc)
-    return run_bad(capsys, tmp_path, path, *extra), path
+def run_bad_doc(cli, tmp_path: Path, doc: dict | str, *extra: str) -> tuple[str, Path]:
+    path = write_toml(tmp_path, doc)
+    return run_bad(cli, tmp_path, path, *extra), path
 
 
 # -- the scene file itself ------------------------------------------------------------------------
 
-def test_scene_file_missing(capsys, tmp_path):
+def test_scene_file_missing(cli, tmp_path):
     missing = tmp_path / "nope.toml"
-    line = run_bad(capsys, tmp_path, missing)
+    line = run_bad(cli, tmp_path, missing)
     assert str(missing) in line and "not found" in line
 
 
-def test_scene_path_is_a_folder(capsys, tmp_path):
+def test_scene_path_is_a_folder(cli, tmp_path):
     folder = tmp_path / "a_folder.toml"
     folder.mkdir()
-    line = run_bad(capsys, tmp_path, folder)
+    line = run_bad(cli, tmp_path, folder)
     assert str(folder) in line
 
 
@@ -175,207 +121,209 @@ def test_scene_path_is_a_folder(capsys, tmp_path):
     "[camera]\nwidth = 64\nwidth = 65\n",  # duplicate key
     "not toml at all\n",
 ])
-def test_invalid_toml(capsys, tmp_path, text):
-    line, path = run_bad_doc(capsys, tmp_path, text)
+def test_invalid_toml(cli, tmp_path, text):
+    line, path = run_bad_doc(cli, tmp_path, text)
     assert str(path) in line and "not valid TOML" in line
 
 
-def test_scene_file_not_utf8(capsys, tmp_path):
+def test_scene_file_not_utf8(cli, tmp_path):
     path = tmp_path / "scene.toml"
     path.write_bytes(to_toml(base()).encode() + b"# \xff\xfe\n")
-    line = run_bad(capsys, tmp_path, path)
+    line = run_bad(cli, tmp_path, path)
     assert str(path) in line and "cannot read" in line
 
 
-def test_scene_file_unreadable(capsys, tmp_path):
+def test_scene_file_unreadable(cli, tmp_path):
     import os
 
-    path = write_scene(tmp_path, base())
+    path = write_toml(tmp_path, base())
     path.chmod(0)
     try:
         if os.access(path, os.R_OK):
             pytest.skip("running as a user who can read a mode-000 file (root)")
-        line = run_bad(capsys, tmp_path, path)
+        line = run_bad(cli, tmp_path, path)
         assert str(path) in line
     finally:
         path.chmod(0o644)
 
 
-def test_empty_scene(capsys, tmp_path):
-    line, path = run_bad_doc(capsys, tmp_path, "")
+def test_empty_scene(cli, tmp_path):
+    line, path = run_bad_doc(cli, tmp_path, "")
     assert str(path) in line and "camera" in line
 
 
 # -- meshes ---------------------------------------------------------------------------------
 
-def test_missing_mesh_file(capsys, tmp_path):
+def test_missing_mesh_file(cli, tmp_path):
     doc = base()
     doc["synthetic"][0] = {"name": "bunny", "mesh": "models/missing.obj"}
-    line, _ = run_bad_doc(capsys, tmp_path, doc)
+    line, _ = run_bad_doc(cli, tmp_path, doc)
     assert "missing.obj" in line and "synthetic[0].mesh" in line and "not found" in line
 
 
-def test_empty_mesh(capsys, tmp_path):
+def test_empty_mesh(cli, tmp_path):
     (tmp_path / "empty.obj").write_text("# vertices, no faces\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n")
     doc = base()
     doc["real"][1] = {"name": "empty", "mesh": "empty.obj"}
-    line, _ = run_bad_doc(capsys, tmp_path, doc)
+    line, _ = run_bad_doc(cli, tmp_path, doc)
     assert "empty.obj" in line and "real[1].mesh" in line
 
 
-def test_unreadable_mesh(capsys, tmp_path):
+def test_unreadable_mesh(cli, tmp_path):
     (tmp_path / "junk.ply").write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 9\nend_header\n\x00")
     doc = base()
     doc["synthetic"][0] = {"name": "junk", "mesh": "junk.ply"}
-    line, _ = run_bad_doc(capsys, tmp_path, doc)
+    line, _ = run_bad_doc(cli, tmp_path, doc)
     assert "junk.ply" in line and "synthetic[0].mesh" in line
 
 
 # -- background -------------------------------------------------------------------------------
 
-def test_background_image_missing(capsys, tmp_path):
+def test_background_image_missing(cli, tmp_path):
     doc = base()
     doc["background"] = {"image": "photo.png"}
-    line, _ = run_bad_doc(capsys, tmp_path, doc)
+    line, _ = run_bad_doc(cli, tmp_path, doc)
     assert str(tmp_path / "photo.png") in line and "not found" in line
 
 
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
-def test_background_exr_not_finite(capsys, tmp_path, bad):
+def test_background_exr_not_finite(cli, tmp_path, bad):
     img = np.full((H, W, 3), 0.25, np.float32)
     img[5, 7, 1] = bad
     (tmp_path / "photo.exr").write_bytes(encode_exr(img))
     doc = base()
     doc["background"] = {"image": "photo.exr"}
-    line, _ = run_bad_doc(capsys, tmp_path, doc)
+    line, _ = run_bad_doc(cli, tmp_path, doc)
     assert "photo.exr" in line and ("NaN" in line or "Inf" in line)
 
 
-def test_background_not_an_image(capsys, tmp_path):
+def test_background_not_an_image(cli, tmp_path):
     (tmp_path / "photo.png").write_bytes(b"this is not a PNG")
     doc = base()
     doc["background"] = {"image": "photo.png"}
-    line, _ = run_bad_doc(capsys, tmp_path, doc)
+    line, _ = run_bad_doc(cli, tmp_path, doc)
     assert "photo.png" in line
 
 
-def test_background_size_differs_from_camera(capsys, tmp_path):
+def test_background_size_differs_from_camera(cli, tmp_path):
     (tmp_path / "photo.png").write_bytes(encode_png(np.zeros((H + 2, W, 3), np.uint8)))
     doc = base()
     doc["background"] = {"image": "photo.png"}
-    line, _ = run_bad_doc(capsys, tmp_path, doc)
+    line, _ = run_bad_doc(cli, tmp_path, doc)
     assert "photo.png" in line and f"{W}x{H + 2}" in line and f"{W}x{H}" in line
 
 
-def test_background_needs_exactly_one_source(capsys, tmp_path):
+def test_background_needs_exactly_one_source(cli, tmp_path):
     doc = base()
     doc["background"] = {"image": "photo.png", "render_real_scene": True}
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert str(path) in line and "background" in line
 
 
 # -- lights ---------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("bad", [float("nan"), float("inf")])
-def test_light_irradiance_not_finite(capsys, tmp_path, bad):
+def test_light_irradiance_not_finite(cli, tmp_path, bad):
     doc = base()
     doc["lights"][0]["irradiance"] = [3.0, bad, 3.0]
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert f"{path}:{line_of(path, 'irradiance =')}:" in line
     assert "lights[0].irradiance[1]" in line and "finite" in line
 
 
-def test_light_intensity_negative(capsys, tmp_path):
+def test_light_intensity_negative(cli, tmp_path):
     doc = base()
     doc["lights"][1]["intensity"] = [2.0, 2.0, -1.0]
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert str(path) in line and "lights[1].intensity[2]" in line
 
 
 @pytest.mark.parametrize("light", [0, 1])
-def test_zero_direction(capsys, tmp_path, light):
+def test_zero_direction(cli, tmp_path, light):
     doc = base()
     doc["lights"][light]["direction"] = [0.0, 0.0, 0.0]
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert str(path) in line and f"lights[{light}].direction" in line and "non-zero" in line
 
 
-def test_unknown_light_type(capsys, tmp_path):
+def test_unknown_light_type(cli, tmp_path):
     doc = base()
     doc["lights"][0]["type"] = "point"
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert str(path) in line and "lights[0]" in line
 
 
-def test_spot_inner_exceeds_outer(capsys, tmp_path):
+def test_spot_inner_exceeds_outer(cli, tmp_path):
     doc = base()
     doc["lights"][1].update(inner_deg=50.0, outer_deg=40.0)
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert str(path) in line and "lights[1].inner_deg" in line
 
 
 # -- camera -----------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("key,value", [("fx", 0.0), ("fx", -56.0), ("fy", 0.0), ("fy", -1.0)])
-def test_non_positive_focal_length(capsys, tmp_path, key, value):
+def test_non_positive_focal_length(cli, tmp_path, key, value):
     doc = base()
     doc["camera"]["intrinsics"][key] = value
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert f"{path}:{line_of(path, 'intrinsics =')}:" in line
     assert f"camera.intrinsics.{key}" in line and "greater than 0" in line
 
 
-def test_calibration_file_without_its_nodes(capsys, tmp_path):
-    calib = tmp_path / "calib.xml"
-    calib.write_text('<?xml version="1.0"?>\n<opencv_storage>\n'
-                     '<something_else type_id="opencv-matrix"><rows>3</rows><cols>3</cols><dt>d</dt>\n'
-                     '<data>1. 0. 0. 0. 1. 0. 0. 0. 1.</data></something_else>\n</opencv_storage>\n')
+def _calibrated() -> dict:
+    """The base scene with its intrinsics from calib.xml."""
     doc = base()
     del doc["camera"]["intrinsics"]
     doc["camera"]["calibration"] = "calib.xml"
-    line, _ = run_bad_doc(capsys, tmp_path, doc)
+    return doc
+
+
+def _with_calibration(tmp_path: Path, node: str, data: str) -> tuple[Path, dict]:
+    """An OpenCV calibration file holding one 3x3 matrix ``node``, and the base scene reading it."""
+    calib = tmp_path / "calib.xml"
+    calib.write_text('<?xml version="1.0"?>\n<opencv_storage>\n'
+                     f'<{node} type_id="opencv-matrix"><rows>3</rows><cols>3</cols><dt>d</dt>\n'
+                     f'<data>{data}</data></{node}>\n</opencv_storage>\n')
+    return calib, _calibrated()
+
+
+def test_calibration_file_without_its_nodes(cli, tmp_path):
+    calib, doc = _with_calibration(tmp_path, "something_else", "1. 0. 0. 0. 1. 0. 0. 0. 1.")
+    line, _ = run_bad_doc(cli, tmp_path, doc)
     assert str(calib) in line and "camera_matrix" in line
 
 
-def test_calibration_file_missing(capsys, tmp_path):
-    doc = base()
-    del doc["camera"]["intrinsics"]
-    doc["camera"]["calibration"] = "calib.xml"
-    line, _ = run_bad_doc(capsys, tmp_path, doc)
+def test_calibration_file_missing(cli, tmp_path):
+    line, _ = run_bad_doc(cli, tmp_path, _calibrated())
     assert str(tmp_path / "calib.xml") in line and "not found" in line
 
 
-def test_calibration_with_non_positive_focal_length(capsys, tmp_path):
-    calib = tmp_path / "calib.xml"
-    calib.write_text('<?xml version="1.0"?>\n<opencv_storage>\n'
-                     '<camera_matrix type_id="opencv-matrix"><rows>3</rows><cols>3</cols><dt>d</dt>\n'
-                     '<data>0. 0. 31.5 0. 56. 23.5 0. 0. 1.</data></camera_matrix>\n</opencv_storage>\n')
-    doc = base()
-    del doc["camera"]["intrinsics"]
-    doc["camera"]["calibration"] = "calib.xml"
-    line, _ = run_bad_doc(capsys, tmp_path, doc)
+def test_calibration_with_non_positive_focal_length(cli, tmp_path):
+    calib, doc = _with_calibration(tmp_path, "camera_matrix", "0. 0. 31.5 0. 56. 23.5 0. 0. 1.")
+    line, _ = run_bad_doc(cli, tmp_path, doc)
     assert str(calib) in line and "focal length" in line
 
 
-def test_camera_needs_exactly_one_intrinsics_source(capsys, tmp_path):
+def test_camera_needs_exactly_one_intrinsics_source(cli, tmp_path):
     doc = base()
     doc["camera"]["calibration"] = "calib.xml"
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert str(path) in line and "camera" in line and "intrinsics" in line
 
 
-def test_world_to_camera_not_rigid(capsys, tmp_path):
+def test_world_to_camera_not_rigid(cli, tmp_path):
     doc = base()
     doc["camera"]["world_to_camera"] = [[2.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0],
                                         [0.0, 0.0, 1.0, 1.0], [0.0, 0.0, 0.0, 1.0]]
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert str(path) in line and "camera.world_to_camera" in line
 
 
-def test_bad_distortion_count(capsys, tmp_path):
+def test_bad_distortion_count(cli, tmp_path):
     doc = base()
     doc["camera"]["intrinsics"]["distortion"] = [0.1, 0.0, 0.0]
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert str(path) in line and "distortion" in line
 
 
@@ -401,34 +349,34 @@ def _add_key(doc: dict, where: str, key: str, value) -> None:
     ("background", "imgae", "background.imgae"),
     ("lights[1]", "intensty", "lights[1].intensty"),
 ])
-def test_unknown_key(capsys, tmp_path, where, key, field):
+def test_unknown_key(cli, tmp_path, where, key, field):
     doc = base()
     _add_key(doc, where, key, 1.0)
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     number = line_of(path, f"{key} =")
     assert line == f"deltafield: error: {path}:{number}: unknown key '{field}'"
 
 
-def test_unknown_key_in_second_array_entry_not_first(capsys, tmp_path):
+def test_unknown_key_in_second_array_entry_not_first(cli, tmp_path):
     """The line must be the one in the entry at fault, not the same key name elsewhere."""
     doc = base()
     doc["real"][1]["colour"] = [1.0, 0.0, 0.0]
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert line == f"deltafield: error: {path}:{line_of(path, 'colour =')}: unknown key 'real[1].colour'"
 
 
-def test_unknown_key_in_inline_table(capsys, tmp_path):
+def test_unknown_key_in_inline_table(cli, tmp_path):
     doc = base()
     doc["camera"]["intrinsics"]["skew"] = 0.0
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert line == (f"deltafield: error: {path}:{line_of(path, 'intrinsics =')}: "
                     "unknown key 'camera.intrinsics.skew'")
 
 
-def test_unknown_table(capsys, tmp_path):
+def test_unknown_table(cli, tmp_path):
     doc = base()
     doc["setings"] = doc.pop("settings")
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert line == f"deltafield: error: {path}:{line_of(path, '[setings]')}: unknown key 'setings'"
 
 
@@ -437,28 +385,28 @@ def test_unknown_table(capsys, tmp_path):
     ("real[1]", "shape", "shap"),
     ("settings", "rsm_resolution", "rsm_resoluton"),
 ])
-def test_misspelled_required_key(capsys, tmp_path, where, good, bad):
+def test_misspelled_required_key(cli, tmp_path, where, good, bad):
     """A misspelled required key: the message names the misspelling and its line."""
     doc = base()
     table = doc["real"][1] if where == "real[1]" else doc[where]
     table[bad] = table.pop(good)
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert f"{path}:{line_of(path, f'{bad} =')}:" in line and f"'{where}.{bad}'" in line
 
 
-def test_misspelled_light_type_key(capsys, tmp_path):
+def test_misspelled_light_type_key(cli, tmp_path):
     """Without 'type' the light's kind is unknown, so the message names the light and 'type'."""
     doc = base()
     doc["lights"][1]["typ"] = doc["lights"][1].pop("type")
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert str(path) in line and "lights[1]" in line and "'type'" in line
 
 
-def test_unknown_key_line_with_hand_written_file(capsys, tmp_path):
+def test_unknown_key_line_with_hand_written_file(cli, tmp_path):
     """Comments, blank lines and a multi-line array before the bad key."""
     text = to_toml(base()).replace("[settings]\n", "[settings]\n# a comment: colour = 1\n\n"
                                                    "propagation_step = [\n  1,\n  2,\n]\n")
-    line, path = run_bad_doc(capsys, tmp_path, text)
+    line, path = run_bad_doc(cli, tmp_path, text)
     assert line == (f"deltafield: error: {path}:{line_of(path, 'propagation_step =')}: "
                     "unknown key 'settings.propagation_step'")
 
@@ -467,90 +415,89 @@ def test_unknown_key_line_with_hand_written_file(capsys, tmp_path):
 
 @pytest.mark.parametrize("value,bound", [(3, "greater than or equal to 4"), (0, "greater than or equal to 4"),
                                          (257, "less than or equal to 256")])
-def test_lpv_resolution_out_of_range_in_file(capsys, tmp_path, value, bound):
+def test_lpv_resolution_out_of_range_in_file(cli, tmp_path, value, bound):
     doc = base()
     doc["settings"]["lpv_resolution"] = value
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert line == (f"deltafield: error: {path}:{line_of(path, 'lpv_resolution =')}: "
                     f"settings.lpv_resolution: Input should be {bound}")
 
 
 @pytest.mark.parametrize("value,bound", [("3", "greater than or equal to 4"), ("-8", "greater than or equal to 4"),
                                          ("257", "less than or equal to 256")])
-def test_lpv_resolution_out_of_range_override(capsys, tmp_path, value, bound):
-    path = write_scene(tmp_path, base())
-    line = run_bad(capsys, tmp_path, path, "--lpv-resolution", value)
+def test_lpv_resolution_out_of_range_override(cli, tmp_path, value, bound):
+    path = write_toml(tmp_path, base())
+    line = run_bad(cli, tmp_path, path, "--lpv-resolution", value)
     assert line == f"deltafield: error: --lpv-resolution: Input should be {bound}"
 
 
 @pytest.mark.parametrize("flag,value", [("--rsm-resolution", "8"), ("--volume-scale", "1.0"),
                                         ("--exposure", "0"), ("--exposure", "nan"), ("--propagation-steps", "-1"),
                                         ("--dir-vpls", "0"), ("--dir-vpls", "4097"), ("--method", "ir")])
-def test_other_overrides_out_of_range(capsys, tmp_path, flag, value):
-    path = write_scene(tmp_path, base())
-    line = run_bad(capsys, tmp_path, path, flag, value)
+def test_other_overrides_out_of_range(cli, tmp_path, flag, value):
+    path = write_toml(tmp_path, base())
+    line = run_bad(cli, tmp_path, path, flag, value)
     assert line.startswith(f"deltafield: error: {flag}: ")
 
 
 @pytest.mark.parametrize("key,value", [("exposure", 0.0), ("exposure", float("inf")), ("volume_scale", 1.0),
                                        ("direct_injection", "both"), ("rsm_resolution", 8), ("dir_vpls", 0),
                                        ("dir_vpls", 5000), ("method", "instant_radiosity")])
-def test_other_settings_out_of_range(capsys, tmp_path, key, value):
+def test_other_settings_out_of_range(cli, tmp_path, key, value):
     doc = base()
     doc["settings"][key] = value
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert line.startswith(f"deltafield: error: {path}:{line_of(path, f'{key} =')}: settings.{key}: ")
 
 
-def test_blocked_bounce_without_object_occlusion(capsys, tmp_path):
+def test_blocked_bounce_without_object_occlusion(cli, tmp_path):
     doc = base()
     doc["settings"]["blocked_bounce"] = True
     doc["settings"]["object_occlusion"] = False
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert str(path) in line and "blocked_bounce" in line and "object_occlusion" in line
-    path = write_scene(tmp_path, base())
-    line = run_bad(capsys, tmp_path, path, "--blocked-bounce", "true", "--object-occlusion", "false")
+    path = write_toml(tmp_path, base())
+    line = run_bad(cli, tmp_path, path, "--blocked-bounce", "true", "--object-occlusion", "false")
     assert line.startswith("deltafield: error: ") and "blocked_bounce" in line
 
 
-def test_volume_min_not_below_max(capsys, tmp_path):
+def test_volume_min_not_below_max(cli, tmp_path):
     doc = base()
     doc["volume"] = {"min": [-1.0, 0.0, -1.0], "max": [1.0, 0.0, 1.0]}
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert str(path) in line and "volume" in line
 
 
-def test_albedo_above_one(capsys, tmp_path):
+def test_albedo_above_one(cli, tmp_path):
     doc = base()
     doc["real"][0]["albedo"] = [1.5, 0.5, 0.5]
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert str(path) in line and "real[0]" in line and "albedo" in line
 
 
-def test_shape_with_wrong_size_count(capsys, tmp_path):
+def test_shape_with_wrong_size_count(cli, tmp_path):
     doc = base()
     doc["synthetic"][0]["size"] = [0.1, 0.1]
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert str(path) in line and "synthetic[0]" in line and "size" in line
 
 
-def test_no_real_objects(capsys, tmp_path):
+def test_no_real_objects(cli, tmp_path):
     doc = base()
     doc["real"] = []
-    line, path = run_bad_doc(capsys, tmp_path, doc)
+    line, path = run_bad_doc(cli, tmp_path, doc)
     assert str(path) in line and "real" in line
 
 
 # -- the good case ----------------------------------------------------------------------------
 
-def test_valid_scene_renders_all_files(capsys, tmp_path):
+def test_valid_scene_renders_all_files(cli, tmp_path):
     import cv2
 
-    path = write_scene(tmp_path, base())
+    path = write_toml(tmp_path, base())
     out = tmp_path / "out"
-    rc = main(["render", str(path), "--out", str(out)])
-    captured = capsys.readouterr()
-    assert rc == 0, captured.err
+    captured = cli("render", path, "--out", out)
+    assert captured.rc == 0, captured.err
     assert "Traceback" not in captured.err
     assert {p.name for p in out.iterdir()} == OUTPUT_FILES
     for name in OUTPUT_FILES:
@@ -561,36 +508,35 @@ def test_valid_scene_renders_all_files(capsys, tmp_path):
     assert timings["settings"]["lpv_resolution"] == 8 and timings["settings"]["rsm_resolution"] == 64
 
 
-def test_valid_scene_with_override_renders(capsys, tmp_path):
-    path = write_scene(tmp_path, base())
+def test_valid_scene_with_override_renders(cli, tmp_path):
+    path = write_toml(tmp_path, base())
     out = tmp_path / "out"
-    rc = main(["render", str(path), "--out", str(out), "--lpv-resolution", "4", "--exposure", "2"])
-    captured = capsys.readouterr()
-    assert rc == 0, captured.err
+    captured = cli("render", path, "--out", out, "--lpv-resolution", "4", "--exposure", "2")
+    assert captured.rc == 0, captured.err
     timings = json.loads((out / "timings.json").read_text())
     assert timings["settings"]["lpv_resolution"] == 4 and timings["settings"]["exposure"] == 2.0
 
 
 # -- overrides on a scene whose photo is a render of its real scene -----------------------------
 
-def _render(capsys, tmp_path: Path, name: str, *extra: str) -> np.ndarray:
+def _render(cli, tmp_path: Path, name: str, *extra: str) -> np.ndarray:
     from deltafield.imageio import read_exr
 
-    path = write_scene(tmp_path, base())
+    path = write_toml(tmp_path, base())
     out = tmp_path / name
-    rc = main(["render", str(path), "--out", str(out), *extra])
-    assert rc == 0, capsys.readouterr().err
+    run = cli("render", path, "--out", out, *extra)
+    assert run.rc == 0, run.err
     return read_exr(out / "composite.exr")
 
 
-def test_override_equal_to_file_value_changes_nothing(capsys, tmp_path):
-    plain = _render(capsys, tmp_path, "plain")
-    overridden = _render(capsys, tmp_path, "overridden", "--exposure", "1", "--lpv-resolution", "8")
+def test_override_equal_to_file_value_changes_nothing(cli, tmp_path):
+    plain = _render(cli, tmp_path, "plain")
+    overridden = _render(cli, tmp_path, "overridden", "--exposure", "1", "--lpv-resolution", "8")
     np.testing.assert_array_equal(overridden, plain)
 
 
-def test_exposure_scales_the_whole_composite(capsys, tmp_path):
-    one = _render(capsys, tmp_path, "one")
-    two = _render(capsys, tmp_path, "two", "--exposure", "2")
+def test_exposure_scales_the_whole_composite(cli, tmp_path):
+    one = _render(cli, tmp_path, "one")
+    two = _render(cli, tmp_path, "two", "--exposure", "2")
     assert one.max() > 0.0
     np.testing.assert_allclose(two, 2.0 * one, rtol=1e-5, atol=1e-6)

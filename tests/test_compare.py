@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 
@@ -12,6 +11,7 @@ import pytest
 from deltafield.errors import InputError
 from deltafield.evaluation.metrics import Result, compare, compare_folders, flicker, psnr_db, relative_delta_error
 from deltafield.imageio import encode_exr, encode_png, srgb_to_linear
+from helpers import run_command
 
 
 def _result(background, delta, mask):
@@ -124,14 +124,6 @@ def _write(folder, composite, delta, mask, reference=True):
         (folder / "rho.exr").write_bytes(encode_exr(composite))
 
 
-def _run_command(*argv):
-    from deltafield.commands import compare_cmd
-
-    parser = argparse.ArgumentParser()
-    compare_cmd.add_arguments(parser)
-    return compare_cmd.run(parser.parse_args(list(argv)))
-
-
 def test_compare_folders_and_command(tmp_path, capsys):
     bg, ref, mask = _scene()
     _write(tmp_path / "ref", bg + ref, ref, mask)
@@ -139,7 +131,7 @@ def test_compare_folders_and_command(tmp_path, capsys):
     scores = compare_folders(tmp_path / "ref", tmp_path / "cand")
     assert scores["relative_delta_error"] == pytest.approx(1.0)
     assert scores["shadow_agreement"] == 0.0
-    assert _run_command(str(tmp_path / "ref"), str(tmp_path / "cand"), "--out", str(tmp_path / "s.json")) == 0
+    assert run_command("compare", tmp_path / "ref", tmp_path / "cand", "--out", tmp_path / "s.json") == 0
     printed = json.loads(capsys.readouterr().out)
     assert printed["relative_delta_error"] == pytest.approx(1.0)
     assert json.loads((tmp_path / "s.json").read_text()) == printed

@@ -8,18 +8,15 @@ import cv2
 import numpy as np
 import pytest
 
-from deltafield.cli import main
 from deltafield.methods import get_method, method_names
-
-FILES = ("composite.png", "composite.exr", "delta.exr", "mask.png", "no_illumination.png", "relit.png",
-         "delta_only.png", "volume.png", "timings.json")
+from helpers import OUTPUT_FILES
 
 
-def test_demo_writes_every_file_with_content(tmp_path):
+def test_demo_writes_every_file_with_content(cli, tmp_path):
     out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--rsm-resolution", "128", "--lpv-resolution", "16",
-                 "--propagation-steps", "16"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == sorted(FILES)
+    assert cli("demo", "--out", out, "--rsm-resolution", "128", "--lpv-resolution", "16",
+               "--propagation-steps", "16").rc == 0
+    assert sorted(p.name for p in out.iterdir()) == sorted(OUTPUT_FILES)
     timings = json.loads((out / "timings.json").read_text())
     assert set(timings["stages_ms"]) == {"rsm", "inject", "propagate", "gbuffer", "composite"}
     assert timings["renderer"] and timings["settings"]["lpv_resolution"] == 16
@@ -38,13 +35,13 @@ SMALL_SETTINGS = {"propagation_steps": "4", "dir_vpls": "16"}
 
 
 @pytest.mark.parametrize("method", [m for m in method_names() if m != "dlpv"])
-def test_every_method_writes_the_same_files(tmp_path, method):
+def test_every_method_writes_the_same_files(cli, tmp_path, method):
     out = tmp_path / method
     own = [arg for name, value in SMALL_SETTINGS.items() if name in get_method(method).settings
            for arg in ("--" + name.replace("_", "-"), value)]
-    assert main(["demo", "--out", str(out), "--rsm-resolution", "64", "--lpv-resolution", "8",
-                 "--method", method, *own]) == 0
-    assert sorted(p.name for p in out.iterdir()) == sorted(FILES)
+    assert cli("demo", "--out", out, "--rsm-resolution", "64", "--lpv-resolution", "8",
+               "--method", method, *own).rc == 0
+    assert sorted(p.name for p in out.iterdir()) == sorted(OUTPUT_FILES)
     timings = json.loads((out / "timings.json").read_text())
     assert timings["settings"]["method"] == method
     assert timings["settings"]["dir_vpls"] == (16 if method == "dir" else 256)

@@ -185,10 +185,10 @@ def test_the_sphere_tints_the_table_and_its_shadow_removes_bounce(ctx):
     """Beside the sphere's lit side the table gains the yellow sphere's bounce and
     loses some of the red card's, which the sphere now blocks: green up, blue
     about nothing, red below green (the path tracer: +0.002, +0.032, -0.000 there
-    on the 320x240 demo; dvct measured -0.058, +0.011, -0.004 here: the card's
+    on the 320x240 demo; dvct measured -0.088, +0.020, -0.006 here: the card's
     light over-blocked, the sphere's bounce too weak); on its shadow side, where
     the sphere blocks the card's bounce and the table no longer reflects, red
-    goes down (path tracer -0.091, dvct -0.022)."""
+    goes down (path tracer -0.091, dvct -0.030)."""
     with open_renderer(_tiny(), ctx) as renderer:
         renderer.render_frame()
         gather = renderer.read("cone_gather")

@@ -1,36 +1,41 @@
-"""The synthetic-real examples (examples/*_synth, made by scripts/make_examples.py):
-each is its validation scene, word for word, with a path-traced photo and answer,
-and the methods score against it through the commands users run.
+"""The examples: the synthetic-real ones (examples/*_synth, made by
+scripts/make_examples.py) and the real desk (examples/desk/scene.toml).
 
-Needs ../shared beside the checkout (the meshes and the validation scenes)."""
+Each synthetic-real example is its validation scene, word for word, with a
+path-traced photo and answer, and the methods score against it through the
+commands users run. The desk is the Stanford bunny on the desk of a real webcam
+photo, its lights registered to the photo.
+
+Needs ../shared beside the checkout (the meshes, the validation scenes, the desk
+photo; the desk scene file's paths are relative to it).
+"""
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
-from deltafield.cli import main
 from deltafield.imageio import read_exr
+from deltafield.methods import open_renderer
+from deltafield.scene.model import DirectionalLight
+from helpers import EXAMPLES, SMALL, VALIDATION, needs_shared
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared"
-EXAMPLES = {"bunny_corner_synth": "public_bunny_corner", "teapot_desk_synth": "public_teapot_desk"}
-needs_shared = pytest.mark.skipif(not (SHARED / "validation").is_dir() or not (SHARED / "data" / "models").is_dir(),
-                                  reason="../shared (validation scenes, meshes) is not beside the checkout")
+SYNTH = {"bunny_corner_synth": "public_bunny_corner", "teapot_desk_synth": "public_teapot_desk"}
+needs_synth_data = needs_shared("validation", "data/models")
 
 
-@needs_shared
-@pytest.mark.parametrize("name", sorted(EXAMPLES))
+@needs_synth_data
+@pytest.mark.parametrize("name", sorted(SYNTH))
 def test_example_is_its_validation_scene_with_a_path_traced_photo(name):
     from deltafield.scene.gtjson import load_gt_scene
     from deltafield.scene.loader import load_scene
 
-    folder = ROOT / "examples" / name
+    folder = EXAMPLES / name
     toml = load_scene(folder / "scene.toml")
-    gt = load_gt_scene(SHARED / "validation" / EXAMPLES[name] / "scene.json", background=None)
+    gt = load_gt_scene(VALIDATION / SYNTH[name] / "scene.json", background=None)
     assert np.allclose(toml.camera.K, gt.camera.K) and np.allclose(toml.camera.world_to_camera,
                                                                    gt.camera.world_to_camera)
     assert (toml.camera.width, toml.camera.height) == (320, 240)
@@ -50,21 +55,21 @@ def test_example_is_its_validation_scene_with_a_path_traced_photo(name):
     assert delta.min() < -0.01 and delta.mean() < 0  # O's shadow is in it
 
 
-@needs_shared
-@pytest.mark.parametrize("name", sorted(EXAMPLES))
-def test_shadow_mapped_direct_delta_agrees_with_the_path_traced_shadow(tmp_path, capsys, name):
+@needs_synth_data
+@pytest.mark.parametrize("name", sorted(SYNTH))
+def test_shadow_mapped_direct_delta_agrees_with_the_path_traced_shadow(tmp_path, cli, name):
     """dr draws shadows where the path tracer has them: of the real pixels dr
     darkens by over 5%, nearly all are darker in the reference too. It misses
     the bounce light O blocks, which here is most of the reference's delta
     (docs/evaluation.md), so its error stays well above 0 but below 1."""
     from deltafield.evaluation.metrics import compare, load_result
 
-    folder = ROOT / "examples" / name
+    folder = EXAMPLES / name
     out = tmp_path / "dr"
-    assert main(["render", str(folder / "scene.toml"), "--method", "dr", "--out", str(out)]) == 0
-    capsys.readouterr()
-    assert main(["compare", str(folder / "reference"), str(out), "--out", str(tmp_path / "scores.json")]) == 0
-    printed = json.loads(capsys.readouterr().out)
+    assert cli("render", folder / "scene.toml", "--method", "dr", "--out", out).rc == 0
+    run = cli("compare", folder / "reference", out, "--out", tmp_path / "scores.json")
+    assert run.rc == 0
+    printed = json.loads(run.out)
     scores = json.loads((tmp_path / "scores.json").read_text())
     assert printed == scores
     assert 0.4 < scores["relative_delta_error"] < 0.98
@@ -79,6 +84,80 @@ def test_shadow_mapped_direct_delta_agrees_with_the_path_traced_shadow(tmp_path,
     bound = compare(load_result(folder / "reference", "reference"), direct)["relative_delta_error"]
     assert scores["relative_delta_error"] < bound + 0.02
     # The answer scored against itself: no error, every shadow pixel found.
-    assert main(["compare", str(folder / "reference"), str(folder / "reference")]) == 0
-    itself = json.loads(capsys.readouterr().out)
+    run = cli("compare", folder / "reference", folder / "reference")
+    assert run.rc == 0
+    itself = json.loads(run.out)
     assert itself["relative_delta_error"] == 0.0 and itself["shadow_agreement"] == 1.0
+
+
+# -- the real desk ---------------------------------------------------------------------------
+
+DESK_SCENE = EXAMPLES / "desk" / "scene.toml"
+needs_desk = needs_shared("data/desk/real_static_scene.png", "data/models/stanford-bunny.obj")
+
+
+def _project(camera, points) -> np.ndarray:
+    pose = camera.world_to_camera
+    rvec, _ = cv2.Rodrigues(pose[:3, :3])
+    uv, _ = cv2.projectPoints(np.asarray(points, np.float64).reshape(-1, 1, 3), rvec, pose[:3, 3], camera.K,
+                              camera.distortion)
+    return uv.reshape(-1, 2)
+
+
+@pytest.fixture(scope="module")
+def desk(gl_context):
+    from deltafield.scene.loader import load_scene
+
+    scene = load_scene(DESK_SCENE).with_settings(**SMALL)
+    renderer = open_renderer(scene, gl_context)  # not released: that would end the shared context
+    renderer.render_frame()
+    return scene, renderer, renderer.images()
+
+
+@needs_desk
+def test_bunny_stands_on_the_marker(desk):
+    scene, _, images = desk
+    (u, v), = _project(scene.camera, [[0.0, 0.0, 0.0]])
+    assert images.mask[int(round(v)), int(round(u))], f"the marker centre ({u:.1f}, {v:.1f}) is not on O"
+    # Upright and about 9 cm tall, base on the desk, centred on the marker.
+    lo, hi = scene.synthetic[0].bounds_world()
+    assert abs(lo[1]) < 1e-6 and 0.08 < hi[1] < 0.10
+    assert np.all(np.abs(0.5 * (lo + hi)[[0, 2]]) < 1e-3)
+
+
+@needs_desk
+def test_shadow_falls_away_from_the_light(desk):
+    scene, _, images = desk
+    sun = max((light for light in scene.lights if isinstance(light, DirectionalLight)),
+              key=lambda light: float(np.sum(light.irradiance_w_m2)))
+    travel = np.array([sun.direction_world[0], 0.0, sun.direction_world[2]])
+    travel /= np.linalg.norm(travel)
+    lo, hi = scene.synthetic[0].bounds_world()
+    base = np.array([0.5 * (lo[0] + hi[0]), 0.0, 0.5 * (lo[2] + hi[2])])
+    reach = 0.5 * float(np.max(hi - lo))  # about the footprint's half-size
+    delta = (images.composite - images.background).mean(axis=2)
+    shadow_uv = _project(scene.camera, [base + travel * (reach + d) for d in (0.03, 0.05)])
+    far_uv = _project(scene.camera, [base - travel * (reach + 0.15)])  # towards the light, outside the volume
+    for u, v in shadow_uv:
+        i, j = int(round(u)), int(round(v))
+        assert not images.mask[j, i], "the shadow sample is hidden by O"
+        assert delta[j, i] < -0.02, f"no shadow at ({i}, {j}): delta {delta[j, i]:.4f}"
+    for u, v in far_uv:
+        assert delta[int(round(v)), int(round(u))] == 0.0
+
+
+@needs_desk
+def test_desk_lights_are_registered_to_the_photo(desk):
+    """The file's irradiances are the registration's result (on the desk inside the
+    volume): fitting them again gives 1."""
+    from deltafield.capture.registration import fit_light_scale, in_volume
+
+    scene, renderer, _ = desk
+    ids, positions = renderer.real_surfaces()
+    render = renderer.render_real_scene()
+    near = (ids > 0) & in_volume(renderer, positions)
+    assert near.sum() > 10_000
+    fit = fit_light_scale(scene.background_rgb, render, near, "scale_and_white_balance")
+    assert fit.scale == pytest.approx(1.0, abs=0.02) and np.allclose(fit.white_balance, 1.0, atol=0.02)
+    # The whole view is dimmer on average (the window's light falls off across the desk).
+    assert 0.6 < fit_light_scale(scene.background_rgb, render, ids > 0, "scale").scale < 0.95

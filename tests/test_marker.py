@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 from pathlib import Path
@@ -20,14 +19,13 @@ from deltafield.capture.marker import (
     pose_from_marker,
     project_points,
 )
-from deltafield.commands import track_cmd
 from deltafield.errors import InputError
+from helpers import DESK_DATA, needs_shared, run_command
 
-DESK = Path(__file__).resolve().parents[2] / "shared" / "data" / "desk"
-DESK_PHOTO = DESK / "real_static_scene.png"
-DESK_PATTERN = DESK / "marker.png"
-DESK_CALIBRATION = DESK / "camera_parameters.xml"
-needs_desk = pytest.mark.skipif(not DESK_PHOTO.is_file(), reason="shared/data/desk is not beside the checkout")
+DESK_PHOTO = DESK_DATA / "real_static_scene.png"
+DESK_PATTERN = DESK_DATA / "marker.png"
+DESK_CALIBRATION = DESK_DATA / "camera_parameters.xml"
+needs_desk = needs_shared("data/desk/real_static_scene.png")
 
 # The webcam of the desk photo: its intrinsics, with and without its (strong,
 # barrel) lens distortion.
@@ -273,13 +271,9 @@ def test_desk_pattern_is_read_from_its_image():
 
 @needs_desk
 def test_track_command_writes_pose_and_overlay(tmp_path):
-    parser = argparse.ArgumentParser()
-    track_cmd.add_arguments(parser)
     out = tmp_path / "track"
-    args = parser.parse_args(
-        [str(DESK_PHOTO), "--camera", str(DESK_CALIBRATION), "--marker", str(DESK_PATTERN), "--size", "0.1", "--out", str(out)]
-    )
-    assert track_cmd.run(args) == 0
+    assert run_command("track", DESK_PHOTO, "--camera", DESK_CALIBRATION, "--marker", DESK_PATTERN, "--size", "0.1",
+                       "--out", out) == 0
     pose = json.loads((out / "pose.json").read_text())
     w2c = np.array(pose["world_to_camera"])
     assert w2c.shape == (4, 4)
@@ -355,13 +349,9 @@ def test_missing_files(tmp_path, test_pattern):
 
 
 def test_track_command_reports_missing_image(tmp_path, test_pattern):
-    parser = argparse.ArgumentParser()
-    track_cmd.add_arguments(parser)
-    args = parser.parse_args(
-        [str(tmp_path / "nope.png"), "--camera", "c.xml", "--marker", str(test_pattern), "--size", "0.1", "--out", str(tmp_path / "o")]
-    )
     with pytest.raises(InputError, match="image file not found"):
-        track_cmd.run(args)
+        run_command("track", tmp_path / "nope.png", "--camera", "c.xml", "--marker", test_pattern, "--size", "0.1",
+                    "--out", tmp_path / "o")
     assert not (tmp_path / "o").exists()
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import warnings
@@ -23,12 +22,11 @@ from deltafield.capture.fisheye import (
     simulate_probe,
 )
 from deltafield.capture.probe import lights_from_probe, read_probe_image, sample_probe
-from deltafield.commands import probe_cmd
 from deltafield.errors import InputError
 from deltafield.imageio import encode_exr, encode_png, srgb8
+from helpers import GRACE, needs_shared, run_command
 
-GRACE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "probes" / "grace.hdr"
-needs_grace = pytest.mark.skipif(not GRACE.is_file(), reason="shared/data/probes/grace.hdr not present")
+needs_grace = needs_shared("data/probes/grace.hdr")
 
 # A mild real-looking cv2.fisheye distortion; f chosen so the 90-degree circle fits.
 OPENCV_D = np.array([0.05, -0.01, 0.002, 0.0])
@@ -406,16 +404,10 @@ def test_eight_bit_probe_warns(tmp_path):
 # -- the command ---------------------------------------------------------------------------
 
 
-def _run(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="deltafield probe")
-    probe_cmd.add_arguments(parser)
-    return probe_cmd.run(parser.parse_args(argv))
-
-
 @needs_grace
 def test_probe_command_writes_lights_and_picture(tmp_path, grace):
     out = tmp_path / "out"
-    assert _run([str(GRACE), "--model", "latlong", "--lights", "8", "--out", str(out)]) == 0
+    assert run_command("probe", GRACE, "--model", "latlong", "--lights", "8", "--out", out) == 0
     record = json.loads((out / "lights.json").read_text())
     assert (out / "probe_regions.png").stat().st_size > 0
     assert len(record["lights"]) == 8 and record["mapping"]["model"] == "latlong"
@@ -428,7 +420,7 @@ def test_probe_command_writes_lights_and_picture(tmp_path, grace):
     fish = _write_exr(tmp_path / "fish.exr", simulate_probe(grace, lens))
     out2 = tmp_path / "out2"
     argv = [str(fish), "--center", "47.5", "47.5", "--radius", "46", "--rotate-deg", "15", "--out", str(out2)]
-    assert _run(argv) == 0
+    assert run_command("probe", *argv) == 0
     record2 = json.loads((out2 / "lights.json").read_text())
     assert record2["mapping"]["radius_90_px"] == 46.0 and record2["mapping"]["rotate_deg"] == 15.0
     assert len(record2["lights"]) == 16
@@ -438,7 +430,7 @@ def test_probe_command_bad_input_writes_nothing(tmp_path):
     path = _write_exr(tmp_path / "p.exr", np.ones((8, 8, 3), np.float32))
     out = tmp_path / "out"
     with pytest.raises(InputError, match="lights"):
-        _run([str(path), "--lights", "0", "--out", str(out)])
+        run_command("probe", path, "--lights", "0", "--out", out)
     assert not out.exists()
 
 

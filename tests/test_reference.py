@@ -1,13 +1,12 @@
-"""The validation-scene loader, the analytic shapes and the Mitsuba path-traced reference.
+"""The Mitsuba path-traced reference (reference/, the reference command).
 
 Mitsuba renders here are tiny (tens of pixels, tens of samples) so the file stays
-fast; the tests that need Mitsuba skip without it.
+fast; the tests that need Mitsuba skip without it. The validation-scene loader is
+tested in test_scene_loading.py, the analytic shapes in test_shapes.py.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -17,67 +16,16 @@ import pytest
 
 from deltafield.errors import InputError
 from deltafield.scene.gtjson import load_gt_scene
+from deltafield.scene.demo import look_at_world_to_camera
 from deltafield.scene.model import Camera, DirectionalLight, MeshInstance, Scene, SpotLight
 from deltafield.scene.shapes import box_mesh, quad_mesh
+from helpers import VALIDATION, needs_shared, run_command, scaled_camera, translation, write_json_scene
 
-VALIDATION = Path(__file__).resolve().parents[2] / "shared" / "validation"
-if not VALIDATION.is_dir():  # shared/ inside the work tree rather than beside it
-    VALIDATION = Path(__file__).resolve().parents[1] / "shared" / "validation"
 TEAPOT = VALIDATION / "public_teapot_desk" / "scene.json"
-BUNNY = VALIDATION / "public_bunny_corner" / "scene.json"
-needs_validation = pytest.mark.skipif(not TEAPOT.is_file(), reason="shared/validation not present")
-
-IDENTITY = np.eye(4).tolist()
+needs_teapot = needs_shared("validation/public_teapot_desk/scene.json")
 
 
 # --------------------------------------------------------------------------- helpers
-
-
-def write_scene(tmp_path: Path, **overrides) -> Path:
-    """A tiny gt-scene/1 file: a floor quad, a synthetic box on it, one directional light."""
-    box_to_world = np.eye(4)
-    box_to_world[:3, 3] = [0.0, 0.05, 0.0]
-    doc = {
-        "units": "meters",
-        "camera": camera_json(32, 24, 30.0, 30.0, 15.5, 11.5),
-        "real": [{"name": "floor", "type": "quad", "size": [1.0, 1.0], "object_to_world": IDENTITY,
-                  "albedo": [0.7, 0.6, 0.5]}],
-        "synthetic": [{"name": "cube", "type": "box", "size": [0.1, 0.1, 0.1],
-                       "object_to_world": box_to_world.tolist(), "albedo": [0.2, 0.4, 0.9]}],
-        "lights": [{"type": "directional", "direction": [0.3, -1.0, 0.2], "irradiance": [3.0, 3.0, 3.0]}],
-    }
-    doc.update(overrides)
-    path = tmp_path / "scene.json"
-    path.write_text(json.dumps(doc))
-    return path
-
-
-def real_object(**fields) -> dict:
-    return {"object_to_world": IDENTITY, "albedo": [1, 1, 1], **fields}
-
-
-def look_at_w2c(eye, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
-    """world_to_camera (OpenCV axes: x right, y down, z forward) looking from eye at target."""
-    from deltafield.scene.demo import look_at_world_to_camera
-
-    return look_at_world_to_camera(eye, target, up)
-
-
-def camera_json(width, height, fx, fy, cx, cy, w2c=None) -> dict:
-    if w2c is None:
-        w2c = look_at_w2c([0.0, 0.8, 0.8], [0.0, 0.0, 0.0])
-    return {"width": width, "height": height, "fx": fx, "fy": fy, "cx": cx, "cy": cy,
-            "world_to_camera": np.asarray(w2c).tolist()}
-
-
-def scaled_camera(camera: Camera, factor: float, width: int, height: int) -> Camera:
-    """The same camera at another resolution: pixel edges, not centres, scale (u + 0.5)."""
-    k = camera.K.copy()
-    k[0, 0] *= factor
-    k[1, 1] *= factor
-    k[0, 2] = (k[0, 2] + 0.5) * factor - 0.5
-    k[1, 2] = (k[1, 2] + 0.5) * factor - 0.5
-    return replace(camera, K=k, width=width, height=height)
 
 
 def block_mean(img: np.ndarray, n: int) -> np.ndarray:
@@ -89,146 +37,6 @@ def mesh(name, vertices_faces, o2w=None, albedo=(0.5, 0.5, 0.5)) -> MeshInstance
     v, f = vertices_faces
     return MeshInstance(name, v, f, np.eye(4) if o2w is None else np.asarray(o2w, dtype=np.float64),
                         np.asarray(albedo, dtype=np.float64))
-
-
-def translation(p) -> np.ndarray:
-    m = np.eye(4)
-    m[:3, 3] = p
-    return m
-
-
-def parse_reference_args(argv):
-    from deltafield.commands import reference_cmd
-
-    parser = argparse.ArgumentParser()
-    reference_cmd.add_arguments(parser)
-    return reference_cmd, parser.parse_args(argv)
-
-
-# --------------------------------------------------------------------------- shapes
-
-
-def test_quad_triangles_are_the_schema_ones():
-    v, f = quad_mesh(1.6, 0.8)
-    a, b = 0.8, 0.4
-    tris = v[f]
-    np.testing.assert_array_equal(tris[0], [[-a, 0, -b], [-a, 0, b], [a, 0, b]])
-    np.testing.assert_array_equal(tris[1], [[-a, 0, -b], [a, 0, b], [a, 0, -b]])
-    normals = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
-    assert np.all(normals[:, 1] > 0) and np.allclose(normals[:, [0, 2]], 0.0)  # front normal +y
-
-
-def test_box_is_closed_centred_and_wound_outwards():
-    v, f = box_mesh(0.2, 0.4, 0.6)
-    assert f.shape == (12, 3)
-    np.testing.assert_allclose(v.min(axis=0), [-0.1, -0.2, -0.3])
-    np.testing.assert_allclose(v.max(axis=0), [0.1, 0.2, 0.3])
-    tris = v[f]
-    normals = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
-    assert np.all(np.einsum("ij,ij->i", normals, tris.mean(axis=1)) > 0)  # outward
-    # Closed and consistently wound: every directed edge appears once, its reverse once.
-    edges = {(int(a), int(b)) for tri in f for a, b in zip(tri, np.roll(tri, -1), strict=True)}
-    assert len(edges) == 36 and all((b, a) in edges for a, b in edges)
-    # Divergence theorem: the signed volume is the box's.
-    volume = np.einsum("ij,ij->i", tris[:, 0], np.cross(tris[:, 1], tris[:, 2])).sum() / 6.0
-    assert volume == pytest.approx(0.2 * 0.4 * 0.6)
-
-
-# --------------------------------------------------------------------------- gt-scene loader
-
-
-@needs_validation
-def test_teapot_scene_loads_camera_objects_light_and_background():
-    scene = load_gt_scene(TEAPOT)
-    raw = json.loads(TEAPOT.read_text())
-    cam = raw["camera"]
-    np.testing.assert_array_equal(scene.camera.K, [[cam["fx"], 0, cam["cx"]], [0, cam["fy"], cam["cy"]], [0, 0, 1]])
-    np.testing.assert_array_equal(scene.camera.world_to_camera, cam["world_to_camera"])
-    assert not scene.camera.has_distortion
-    assert [m.name for m in scene.real] == ["desk", "back_wall"] and [m.name for m in scene.synthetic] == ["teapot"]
-    desk = scene.real[0]
-    np.testing.assert_array_equal(desk.vertices_obj[desk.faces], quad_mesh(1.4, 1.0)[0][quad_mesh(1.4, 1.0)[1]])
-    np.testing.assert_array_equal(scene.real[1].object_to_world, raw["real"][1]["object_to_world"])
-    teapot = scene.synthetic[0]
-    assert len(teapot.faces) > 1000 and teapot.vertices_obj.shape[1] == 3
-    np.testing.assert_array_equal(teapot.albedo_rgb, raw["synthetic"][0]["albedo"])
-    (light,) = scene.lights
-    assert isinstance(light, DirectionalLight)
-    assert np.linalg.norm(light.direction_world) == pytest.approx(1.0)
-    np.testing.assert_array_equal(light.irradiance_w_m2, [3.0, 3.0, 3.0])
-    with np.load(TEAPOT.parent / "gt.npz") as gt:
-        np.testing.assert_array_equal(scene.background_rgb, gt["mu"])
-    assert scene.background_rgb.dtype == np.float32
-    assert not load_gt_scene(TEAPOT, background=None).background_rgb.any()
-
-
-@needs_validation
-def test_bunny_spot_maps_falloff_start_to_inner_and_cutoff_to_outer():
-    scene = load_gt_scene(BUNNY, background=None)
-    (spot,) = scene.lights
-    assert isinstance(spot, SpotLight)
-    assert (spot.inner_deg, spot.outer_deg) == (30.0, 40.0)
-    np.testing.assert_array_equal(spot.position_world, [0.45, 0.9, 0.45])
-    d = np.array([-0.55, -0.9, -0.55])
-    np.testing.assert_allclose(spot.direction_world, d / np.linalg.norm(d))
-    np.testing.assert_array_equal(spot.intensity_w_sr, [6.0, 6.0, 6.0])
-
-
-def test_point_light_is_a_180_degree_spot(tmp_path):
-    path = write_scene(tmp_path, lights=[{"type": "point", "position": [0, 1, 0], "intensity": [2, 2, 2]}])
-    (light,) = load_gt_scene(path, background=None).lights
-    assert isinstance(light, SpotLight) and light.inner_deg == light.outer_deg == 180.0
-
-
-def test_box_and_relative_mesh_paths(tmp_path):
-    v, f = box_mesh(1.0, 1.0, 1.0)
-    (tmp_path / "meshes").mkdir()
-    lines = [f"v {x} {y} {z}" for x, y, z in v] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in f]
-    (tmp_path / "meshes" / "cube.obj").write_text("\n".join(lines) + "\n")
-    from_file = {"name": "cube_file", "type": "mesh", "file": "meshes/cube.obj", "object_to_world": IDENTITY,
-                 "albedo": [0.5, 0.5, 0.5]}
-    box = {"name": "cube", "type": "box", "size": [0.1, 0.2, 0.3], "object_to_world": IDENTITY,
-           "albedo": [0.5, 0.5, 0.5]}
-    path = write_scene(tmp_path, synthetic=[box, from_file])
-    scene = load_gt_scene(path, background=None)
-    box, from_file = scene.synthetic
-    np.testing.assert_array_equal(box.vertices_obj, box_mesh(0.1, 0.2, 0.3)[0])
-    assert len(from_file.faces) == 12
-
-
-@pytest.mark.parametrize(
-    "overrides, message",
-    [
-        ({"lights": [{"type": "environment", "file": "probe.hdr"}]}, "environment lights are not supported"),
-        ({"lights": [{"type": "area", "position": [0, 1, 0]}]}, "lights[0].type: unknown light type"),
-        ({"lights": [{"type": "spot", "position": [0, 1, 0], "direction": [0, -1, 0], "intensity": [1, 1, 1],
-                      "cutoff_angle_deg": 20.0, "falloff_start_deg": 30.0}]}, "falloff_start_deg"),
-        ({"lights": [{"type": "directional", "direction": [0, 0, 0], "irradiance": [1, 1, 1]}]}, "lights[0].direction"),
-        ({"lights": []}, "no lights"),
-        ({"real": [real_object(type="quad", size=[1.0])]}, "real[0].size"),
-        ({"real": [real_object(type="quad", size=[1, 1], albedo=[1.5, 1, 1])]}, "real[0].albedo"),
-        ({"real": [real_object(type="mesh", file="nope.obj")]}, "nope.obj not found"),
-        ({"real": [real_object(type="cone")]}, "real[0].type"),
-        ({"camera": {"width": 8, "height": 8, "fx": 10, "fy": 10, "cx": 4, "cy": 4,
-                     "world_to_camera": (2 * np.eye(4)).tolist()}}, "camera.world_to_camera"),
-        ({"camera": {"width": 8, "height": 8, "fy": 10, "cx": 4, "cy": 4, "world_to_camera": IDENTITY}}, "camera.fx"),
-    ],
-)
-def test_bad_scene_files_raise_input_error_naming_the_field(tmp_path, overrides, message):
-    path = write_scene(tmp_path, **overrides)
-    with pytest.raises(InputError, match=message.replace("[", r"\[").replace("]", r"\]")) as info:
-        load_gt_scene(path, background=None)
-    assert str(path) in str(info.value)
-
-
-def test_missing_scene_and_missing_gt_npz(tmp_path):
-    with pytest.raises(InputError, match="scene file not found"):
-        load_gt_scene(tmp_path / "absent.json")
-    with pytest.raises(InputError, match="gt.npz"):
-        load_gt_scene(write_scene(tmp_path), background="mu")
-    (tmp_path / "bad.json").write_text("{ nope")
-    with pytest.raises(InputError, match="not valid JSON"):
-        load_gt_scene(tmp_path / "bad.json")
 
 
 # --------------------------------------------------------------------------- composite & inputs (no Mitsuba)
@@ -257,26 +65,22 @@ def test_differential_composite_definition():
     (["--spp", "4", "--max-depth", "0"], "--max-depth"),
 ])
 def test_reference_rejects_bad_numbers(tmp_path, argv, message):
-    cmd, args = parse_reference_args([str(write_scene(tmp_path)), "--out", str(tmp_path / "out"), *argv])
     with pytest.raises(InputError, match=message):
-        cmd.run(args)
+        run_command("reference", write_json_scene(tmp_path), "--out", tmp_path / "out", *argv)
 
 
 def test_reference_rejects_missing_and_unknown_scene_files(tmp_path):
-    cmd, args = parse_reference_args([str(tmp_path / "absent.json"), "--spp", "4", "--out", str(tmp_path / "o")])
     with pytest.raises(InputError, match="scene file not found"):
-        cmd.run(args)
+        run_command("reference", tmp_path / "absent.json", "--spp", "4", "--out", tmp_path / "o")
     (tmp_path / "scene.obj").write_text("")
-    cmd, args = parse_reference_args([str(tmp_path / "scene.obj"), "--spp", "4", "--out", str(tmp_path / "o")])
     with pytest.raises(InputError, match="unknown scene format"):
-        cmd.run(args)
+        run_command("reference", tmp_path / "scene.obj", "--spp", "4", "--out", tmp_path / "o")
 
 
 def test_reference_rejects_environment_light(tmp_path):
-    path = write_scene(tmp_path, lights=[{"type": "environment", "file": "probe.hdr", "scale": 3.0}])
-    cmd, args = parse_reference_args([str(path), "--spp", "4", "--background-from-mu", "--out", str(tmp_path / "o")])
+    path = write_json_scene(tmp_path, lights=[{"type": "environment", "file": "probe.hdr", "scale": 3.0}])
     with pytest.raises(InputError, match="environment lights are not supported"):
-        cmd.run(args)
+        run_command("reference", path, "--spp", "4", "--background-from-mu", "--out", tmp_path / "o")
 
 
 def test_missing_mitsuba_is_an_input_error(monkeypatch):
@@ -298,17 +102,7 @@ def test_find_libllvm_picks_the_newest_recent_enough(tmp_path, monkeypatch):
     assert render.find_libllvm(min_major=20) is None
 
 
-# --------------------------------------------------------------------------- Mitsuba renders
-
-
-@pytest.fixture(scope="module")
-def mi():
-    from deltafield.reference.render import configure_llvm_library, select_variant
-
-    configure_llvm_library()  # before the first import of drjit, which reads DRJIT_LIBLLVM_PATH
-    mitsuba = pytest.importorskip("mitsuba")
-    select_variant()
-    return mitsuba
+# --------------------------------------------------------------------------- Mitsuba renders (the mi fixture)
 
 
 def test_lambertian_quad_under_directional_light_is_albedo_e_over_pi(mi):
@@ -319,7 +113,7 @@ def test_lambertian_quad_under_directional_light_is_albedo_e_over_pi(mi):
     travel = np.array([0.3, -1.0, 0.2])
     travel /= np.linalg.norm(travel)
     cam = Camera(16, 12, np.array([[40.0, 0, 7.5], [0, 40.0, 5.5], [0, 0, 1]]), np.zeros(5),
-                 look_at_w2c([0.2, 1.0, 0.6], [0.0, 0.0, 0.0]))
+                 look_at_world_to_camera([0.2, 1.0, 0.6], [0.0, 0.0, 0.0]))
     scene = Scene(cam, np.zeros((12, 16, 3), np.float32), [mesh("floor", quad_mesh(4.0, 4.0), albedo=albedo)], [],
                   [DirectionalLight(travel, irradiance)])
     img = render_radiance(scene, include_synthetic=False, spp=4, max_depth=2)  # direct light only
@@ -332,7 +126,7 @@ def test_spot_light_inverse_square_cosine_and_linear_falloff(mi):
 
     width, height, f_px = 80, 80, 60.0
     cam = Camera(width, height, np.array([[f_px, 0, 39.5], [0, f_px, 39.5], [0, 0, 1]]), np.zeros(5),
-                 look_at_w2c([0.0, 1.2, 0.001], [0.0, 0.0, 0.0]))
+                 look_at_world_to_camera([0.0, 1.2, 0.001], [0.0, 0.0, 0.0]))
     spot_pos = np.array([0.1, 0.5, -0.05])
     axis = np.array([0.1, -1.0, 0.05])
     axis /= np.linalg.norm(axis)
@@ -408,7 +202,7 @@ def test_a_point_lands_where_cv2_projectpoints_puts_it(mi, fx, fy):
         assert np.all(img[coverage >= 0.5] > 0) and np.all(mask[img >= 0.5 * 0.5])
 
 
-@needs_validation
+@needs_teapot
 def test_teapot_mu_matches_the_validation_ground_truth(mi):
     """Same scene as gt.npz: our low-resolution mu agrees with its mu block-averaged."""
     from deltafield.reference.render import render_reference
@@ -440,12 +234,11 @@ def test_reference_command_writes_all_outputs(mi, tmp_path):
 
     from deltafield.imageio import read_exr
 
-    path = write_scene(tmp_path)
+    path = write_json_scene(tmp_path)
     background = np.full((24, 32, 3), 0.25, dtype=np.float32)
     np.savez(tmp_path / "gt.npz", mu=background)
     out = tmp_path / "out"
-    cmd, args = parse_reference_args([str(path), "--spp", "8", "--out", str(out)])
-    assert cmd.run(args) == 0
+    assert run_command("reference", path, "--spp", "8", "--out", out) == 0
     names = {"composite.exr", "delta.exr", "mask.png", "composite.png", "mu.exr", "rho.exr"}
     assert names <= {p.name for p in out.iterdir()}
     composite, delta, mu, rho = (read_exr(out / f"{n}.exr") for n in ("composite", "delta", "mu", "rho"))
@@ -460,8 +253,7 @@ def test_reference_command_writes_all_outputs(mi, tmp_path):
     assert png.shape == (24, 32, 3) and png.dtype == np.uint8
 
     out_mu = tmp_path / "out_mu"
-    cmd, args = parse_reference_args([str(path), "--spp", "8", "--background-from-mu", "--out", str(out_mu)])
-    assert cmd.run(args) == 0
+    assert run_command("reference", path, "--spp", "8", "--background-from-mu", "--out", out_mu) == 0
     np.testing.assert_allclose(read_exr(out_mu / "composite.exr"), read_exr(out_mu / "rho.exr"), atol=1e-6)
 
 
@@ -473,7 +265,7 @@ def test_reference_command_reads_toml_scenes_through_the_scene_loader(mi, tmp_pa
 
     from deltafield.imageio import read_exr
 
-    json_scene = load_gt_scene(write_scene(tmp_path), background=None)
+    json_scene = load_gt_scene(write_json_scene(tmp_path), background=None)
     photo = np.full((24, 32, 3), 0.1, dtype=np.float32)
     loaded = []
 
@@ -484,8 +276,7 @@ def test_reference_command_reads_toml_scenes_through_the_scene_loader(mi, tmp_pa
     monkeypatch.setitem(sys.modules, "deltafield.scene.loader", types.SimpleNamespace(load_scene=load_scene))
     toml = tmp_path / "scene.toml"
     toml.write_text("# read by the stand-in loader\n")
-    cmd, args = parse_reference_args([str(toml), "--spp", "4", "--out", str(tmp_path / "out")])
-    assert cmd.run(args) == 0 and loaded == [toml]
+    assert run_command("reference", toml, "--spp", "4", "--out", tmp_path / "out") == 0 and loaded == [toml]
     out = tmp_path / "out"
     composite, delta, mu, rho = (read_exr(out / f"{n}.exr") for n in ("composite", "delta", "mu", "rho"))
     np.testing.assert_allclose(delta, composite - photo, atol=1e-6)
@@ -503,8 +294,7 @@ def test_reference_command_reads_toml_scenes_through_the_scene_loader(mi, tmp_pa
 
     monkeypatch.setitem(sys.modules, "deltafield.scene.loader",
                         types.SimpleNamespace(load_scene=load_rendered_background_scene))
-    cmd, args = parse_reference_args([str(toml), "--spp", "4", "--out", str(tmp_path / "out2")])
-    assert cmd.run(args) == 0
+    assert run_command("reference", toml, "--spp", "4", "--out", tmp_path / "out2") == 0
     np.testing.assert_allclose(read_exr(tmp_path / "out2" / "composite.exr"), read_exr(tmp_path / "out2" / "rho.exr"),
                                atol=1e-6)
 

@@ -6,28 +6,23 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-from deltafield.methods import open_renderer
 from deltafield.scene.gtjson import load_gt_scene
+from helpers import VALIDATION, needs_shared, render
 
-ROOT = Path(__file__).resolve().parents[2] / "shared" / "validation"
 SCENES = ["public_bunny_corner", "public_teapot_desk"]
-pytestmark = pytest.mark.skipif(not (ROOT / SCENES[0] / "gt.npz").is_file(),
-                                reason="../shared/validation is not beside the checkout")
+pytestmark = needs_shared(f"validation/{SCENES[0]}/gt.npz")
 
 
 def _run(ctx, name, **settings):
-    scene = load_gt_scene(ROOT / name / "scene.json", background="mu")
+    scene = load_gt_scene(VALIDATION / name / "scene.json", background="mu")
     if settings:
         scene = scene.with_settings(**settings)
-    gt = np.load(ROOT / name / "gt.npz")
-    renderer = open_renderer(scene, ctx)
-    renderer.render_frame()
-    return renderer, renderer.images(), gt
+    gt = np.load(VALIDATION / name / "gt.npz")
+    renderer, images = render(scene, ctx)
+    return renderer, images, gt
 
 
 def _delta_error(images, gt):

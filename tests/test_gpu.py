@@ -1,13 +1,17 @@
-"""GPU kernels against the NumPy oracle on small grids with random inputs."""
+"""The gpu package: the context's failures, the volume's placement, the camera's
+projection, and the kernels against the NumPy oracle on small grids with random inputs."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import pytest
 
-from deltafield.gpu.lpv import Atlas, LPVGrid, SHVolumes
+from deltafield.gpu import camera as cam
+from deltafield.gpu.lpv import Atlas, LPVGrid, SHVolumes, grid_for
+from deltafield.gpu.passes.base import RenderPass
 from deltafield.gpu.passes.combine import CombinePass
 from deltafield.gpu.passes.compact import CompactPass
 from deltafield.gpu.passes.inject import InjectPass
@@ -16,7 +20,76 @@ from deltafield.gpu.passes.publish import PublishPass
 from deltafield.gpu.passes.resolve import ResolvePass
 from deltafield.methods.dlpv import propagate_delta
 from deltafield.oracle import lpv, sh
-from deltafield.scene.model import Settings
+from deltafield.scene.demo import demo_scene
+from deltafield.scene.model import Camera, Settings
+from helpers import small_demo
+
+# -- the context ------------------------------------------------------------------------
+# Failures are tested in a child process: drivers read their environment once per process.
+
+
+def test_no_gl_context_is_one_clear_line(cli, tmp_path):
+    out = tmp_path / "out"
+    run = cli.in_fresh_process("demo", "--out", out, DELTAFIELD_GL_BACKEND="no-such-backend")
+    code, err = run.rc, run.err_lines
+    assert code == 2
+    assert len(err) == 1 and err[0].startswith("deltafield: error:")
+    assert "OpenGL" in err[0] and "Traceback" not in err[0]
+    assert not out.exists()
+
+
+def test_too_old_gl_names_the_version(cli, tmp_path):
+    out = tmp_path / "out"
+    run = cli.in_fresh_process("demo", "--out", out, MESA_GL_VERSION_OVERRIDE="3.3")
+    code, err = run.rc, run.err_lines
+    assert code == 2
+    assert len(err) == 1 and "OpenGL 4.3" in err[0] and "offers 3.3" in err[0]
+    assert not out.exists()
+
+
+# -- the volume's placement and the camera --------------------------------------------------
+
+
+def test_volume_moves_by_whole_cells_with_the_object():
+    scene = demo_scene(64, 48)
+    grid = grid_for(scene)
+    for shift in ([0.0123, 0.0, -0.0371], [0.3, 0.0, 0.11]):
+        moved = demo_scene(64, 48)
+        m = moved.synthetic[0].object_to_world.copy()
+        m[:3, 3] += shift
+        moved.synthetic = [moved.synthetic[0].with_transform(m)]
+        g = grid_for(moved)
+        assert g.cell_size_m == grid.cell_size_m
+        # the origin stays on the same world lattice of cells
+        cells = (g.origin_world - grid.origin_world) / grid.cell_size_m
+        assert np.allclose(cells, np.round(cells), atol=1e-9)
+        # and the volume still holds the object
+        lo, hi = moved.synthetic[0].bounds_world()
+        assert np.all(lo >= g.origin_world) and np.all(hi <= g.max_world)
+
+
+def test_projection_matrix_matches_cv2():
+    scene = small_demo()
+    k = np.array([[305.0, 0, 150.2], [0, 300.0, 118.9], [0, 0, 1]])
+    camera = Camera(320, 240, k, np.zeros(5), scene.camera.world_to_camera)
+    pts = np.random.default_rng(1).uniform(-0.3, 0.3, size=(50, 3))
+    rvec, _ = cv2.Rodrigues(camera.world_to_camera[:3, :3])
+    want, _ = cv2.projectPoints(pts.reshape(-1, 1, 3), rvec, camera.world_to_camera[:3, 3], k, None)
+    assert np.allclose(cam.project_points(camera, pts), want.reshape(-1, 2), atol=1e-6)
+
+
+# -- passes: declarations, and the kernels against the oracle ----------------------------------------------------------
+
+def test_a_pass_must_take_exactly_what_it_declares():
+    with pytest.raises(TypeError, match="declares"):
+        class Wrong(RenderPass):  # noqa: F841 - defining it is the test
+            name = "wrong"
+            reads = {"gbuffer": "in"}
+            writes = {"target": "out"}
+
+            def run(self, *, gbuffer) -> None:
+                pass
+
 
 RES = 8
 CELL = 0.1

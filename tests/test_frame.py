@@ -1,4 +1,5 @@
-"""Whole-frame behaviour on small scenes: exact zeros, shadow, bleeding, camera."""
+"""Whole-frame behaviour on small scenes: exact zeros, shadow, bleeding, camera,
+and the renderer interface between frames (moving O or the lights, read)."""
 
 from __future__ import annotations
 
@@ -8,33 +9,21 @@ import cv2
 import numpy as np
 import pytest
 
-from deltafield.gpu import camera as cam
 from deltafield.methods import open_renderer
-from deltafield.scene.demo import OBJECT_ALBEDO, demo_scene
+from deltafield.scene.demo import OBJECT_ALBEDO
 from deltafield.scene.model import Camera, MeshInstance, Settings, VolumeBounds
 from deltafield.scene.shapes import box_mesh
-
-SMALL = Settings(lpv_resolution=16, propagation_steps=16, rsm_resolution=128)
-
-
-def _small_demo(**settings):
-    scene = demo_scene(200, 150, dataclasses.replace(SMALL, **settings))
-    # A grey "photo": the composite is clamped at zero, so the shadow needs light to remove.
-    scene.render_background = False
-    scene.background_rgb = np.full(scene.background_rgb.shape, 0.5, np.float32)
-    return scene
+from helpers import SMALL, TINY, demo, fresh_images, render, small_demo, translation
 
 
 def _frame(scene, ctx):
-    renderer = open_renderer(scene, ctx)
-    renderer.render_frame()
-    images = renderer.images()
+    renderer, images = render(scene, ctx)
     return renderer, images, renderer.read("gbuffer.pos_id")
 
 
 @pytest.mark.parametrize("blocked", [False, True])
 def test_no_object_gives_exactly_zero_delta(ctx, blocked):
-    scene = _small_demo(blocked_bounce=blocked)
+    scene = small_demo(blocked_bounce=blocked)
     scene.synthetic = []
     scene.background_rgb = np.full(scene.background_rgb.shape, 0.25, np.float32)
     renderer, images, _ = _frame(scene, ctx)
@@ -44,7 +33,7 @@ def test_no_object_gives_exactly_zero_delta(ctx, blocked):
 
 @pytest.mark.parametrize("blocked", [False, True])
 def test_object_outside_the_volume_gives_exactly_zero_delta(ctx, blocked):
-    scene = _small_demo(blocked_bounce=blocked)
+    scene = small_demo(blocked_bounce=blocked)
     scene.volume = VolumeBounds(np.array([0.3, 0.0, 0.3]), np.array([0.7, 0.4, 0.7]))
     scene.background_rgb = np.full(scene.background_rgb.shape, 0.25, np.float32)
     renderer, images, _ = _frame(scene, ctx)
@@ -57,7 +46,7 @@ def test_blocked_bounce_takes_light_from_the_real_surfaces_and_from_o(ctx):
     """O blocks some of the bounce between the table and the red card: with
     blocked_bounce the real pixels lose light overall, most of it near O, and O
     itself receives less of the card's red."""
-    plain_scene, blocked_scene = _small_demo(), _small_demo(blocked_bounce=True)
+    plain_scene, blocked_scene = small_demo(), small_demo(blocked_bounce=True)
     _, plain, pos_id = _frame(plain_scene, ctx)
     _, blocked, _ = _frame(blocked_scene, ctx)
     real = ~plain.mask
@@ -71,7 +60,7 @@ def test_blocked_bounce_takes_light_from_the_real_surfaces_and_from_o(ctx):
 
 
 def test_shadow_is_negative_and_bounce_is_tinted_by_the_object(ctx):
-    scene = _small_demo()
+    scene = small_demo()
     renderer, images, pos_id = _frame(scene, ctx)
     delta = images.composite - images.background
     sphere = scene.synthetic[0]
@@ -100,11 +89,11 @@ def test_shadow_is_negative_and_bounce_is_tinted_by_the_object(ctx):
 
 def test_object_gets_the_cards_red_light(ctx):
     """The side of O facing the red card is redder than the side facing away."""
-    scene = _small_demo()
+    scene = small_demo()
     scene.lights = []  # only the LPV could colour O now: no direct light at all
     renderer, images, pos_id = _frame(scene, ctx)
     assert not images.composite[images.mask].any()  # no light, no bounce: black
-    scene = _small_demo()
+    scene = small_demo()
     renderer, images, pos_id = _frame(scene, ctx)
     centre = scene.synthetic[0].object_to_world[:3, 3]
     side = pos_id[..., 0] - centre[0]
@@ -119,7 +108,7 @@ def test_object_gets_the_cards_red_light(ctx):
 @pytest.mark.parametrize("distortion", [np.zeros(5), np.array([-0.3, 0.12, 0.001, -0.002, 0.0])])
 def test_point_lands_where_cv2_projects_it(ctx, distortion):
     """A 15 mm cube's mask centroid against cv2.projectPoints (fx != fy, off-centre principal point)."""
-    scene = _small_demo()
+    scene = small_demo()
     k = np.array([[210.0, 0, 93.3], [0, 190.0, 81.7], [0, 0, 1]])
     scene.camera = Camera(200, 150, k, distortion, scene.camera.world_to_camera)
     scene.background_rgb = np.zeros((150, 200, 3), np.float32)
@@ -138,18 +127,8 @@ def test_point_lands_where_cv2_projects_it(ctx, distortion):
         assert abs(ii.mean() - uv[0, 0, 0]) < 0.5 and abs(jj.mean() - uv[0, 0, 1]) < 0.5
 
 
-def test_projection_matrix_matches_cv2():
-    scene = _small_demo()
-    k = np.array([[305.0, 0, 150.2], [0, 300.0, 118.9], [0, 0, 1]])
-    camera = Camera(320, 240, k, np.zeros(5), scene.camera.world_to_camera)
-    pts = np.random.default_rng(1).uniform(-0.3, 0.3, size=(50, 3))
-    rvec, _ = cv2.Rodrigues(camera.world_to_camera[:3, :3])
-    want, _ = cv2.projectPoints(pts.reshape(-1, 1, 3), rvec, camera.world_to_camera[:3, 3], k, None)
-    assert np.allclose(cam.project_points(camera, pts), want.reshape(-1, 2), atol=1e-6)
-
-
 def test_same_input_same_output(ctx):
-    scene = _small_demo()
+    scene = small_demo()
     a = _frame(scene, ctx)[1].composite
     b = _frame(scene, ctx)[1].composite
     assert np.array_equal(a, b)
@@ -258,7 +237,7 @@ def test_spot_light_keeps_the_contact_shadow_of_a_small_cube(ctx):
 def test_no_shadow_acne_on_the_lit_side_of_the_sphere(ctx, elevation_deg):
     """The demo's flat-shaded sphere is convex: every pixel facing the light
     (cos > 0.05) receives E cos in full from its shadow-mapped direct light."""
-    scene = demo_scene(320, 240, dataclasses.replace(SMALL, rsm_resolution=512))
+    scene = demo(320, 240, SMALL, rsm_resolution=512)
     light = scene.lights[0]
     azimuth = np.arctan2(light.direction_world[2], light.direction_world[0])
     e = np.radians(elevation_deg)
@@ -273,3 +252,55 @@ def test_no_shadow_acne_on_the_lit_side_of_the_sphere(ctx, elevation_deg):
     assert lit.sum() > 500
     visibility = irradiance[lit] / (np.mean(light.irradiance_w_m2) * cos_in[lit])
     assert visibility.min() > 0.999, f"{np.mean(visibility < 0.95):.4f} of the lit pixels in shadow"
+
+
+# -- the renderer between frames ---------------------------------------------------------
+
+
+@pytest.mark.parametrize("method", ["dlpv", "dir"])
+def test_moving_the_object_renders_as_a_fresh_renderer_does(ctx, method):
+    """set_synthetic (O moved) then a frame equals a new renderer of the moved scene,
+    bit for bit; the caller's scene is not changed."""
+    scene = demo(80, 60, TINY, method=method)
+    moved = [m.with_transform(np.asarray(m.object_to_world) @ translation([0.05, 0.0, -0.03]))
+             for m in scene.synthetic]
+    with open_renderer(scene, ctx) as renderer:
+        renderer.render_frame()
+        before = renderer.images().composite
+        renderer.set_synthetic(moved)
+        renderer.render_frame()
+        after = renderer.images()
+    expected = fresh_images(dataclasses.replace(scene, synthetic=moved), ctx)
+    assert np.array_equal(after.composite, expected.composite)
+    assert np.array_equal(after.mask, expected.mask)
+    assert not np.array_equal(after.composite, before)
+    assert scene.synthetic[0] is not moved[0] and np.array_equal(
+        scene.synthetic[0].object_to_world, demo(80, 60, TINY, method=method).synthetic[0].object_to_world)
+
+
+def test_moving_the_lights_renders_as_a_fresh_renderer_does(ctx):
+    scene = demo(80, 60, TINY, method="dlpv_sm")
+    light = scene.lights[0]
+    turned = [dataclasses.replace(light, direction_world=np.array([0.4, -0.8, 0.3]))]
+    with open_renderer(scene, ctx) as renderer:
+        renderer.set_lights(turned)
+        renderer.render_frame()
+        got = renderer.images()
+    want = fresh_images(dataclasses.replace(scene, lights=turned), ctx)
+    # The photo is a render of the real scene: it follows the light too.
+    assert np.array_equal(got.background, want.background)
+    assert np.array_equal(got.composite, want.composite)
+    assert scene.lights[0] is light
+
+
+def test_read_names_what_it_offers(ctx):
+    with open_renderer(demo(80, 60, TINY, method="dr"), ctx) as renderer:
+        renderer.render_frame()
+        assert renderer.read("gbuffer.pos_id").shape == (60, 80, 4)
+        assert "delta_volume" not in renderer.readable()
+        with pytest.raises(KeyError, match="gbuffer.pos_id"):
+            renderer.read("delta_volume")
+    with open_renderer(demo(80, 60, TINY, method="dlpv"), ctx) as renderer:
+        renderer.render_frame()
+        assert renderer.read("delta_volume").shape == (8, 8, 8, 3, 4)
+        assert np.any(renderer.read("delta_volume"))

@@ -1,4 +1,5 @@
-"""The SH convention and the propagation constants, checked by quadrature."""
+"""The NumPy oracle (oracle/sh.py, oracle/lpv.py): the SH convention and the
+propagation constants, checked by quadrature."""
 
 from __future__ import annotations
 

@@ -1,107 +1,23 @@
-"""The real desk example (examples/desk/scene.toml) and radiometric registration.
-
-The desk test needs ../shared/data beside the checkout (the scene file's paths are
-relative to it); the registration tests are synthetic and always run.
-"""
+"""Radiometric registration (capture/registration.py): the light scale and white
+balance fitted to a photo, albedo from a photo, on synthetic arrays and on a GL
+render of the demo. The real desk's registration is in test_examples.py."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
-import cv2
 import numpy as np
 import pytest
 
-from deltafield.methods import open_renderer
 from deltafield.capture.registration import (
     albedo_from_photo,
     fit_light_scale,
-    in_volume,
     irradiance_from_render,
     register_renderer,
     scale_lights,
 )
 from deltafield.errors import InputError
 from deltafield.scene.model import DirectionalLight, SpotLight
+from helpers import TINY, demo
 
-ROOT = Path(__file__).resolve().parents[1]
-DESK_SCENE = ROOT / "examples" / "desk" / "scene.toml"
-# The scene file reaches the data as ../../../shared/data: beside the checkout.
-DESK_DATA = DESK_SCENE.parent / ".." / ".." / ".." / "shared" / "data"
-needs_desk = pytest.mark.skipif(
-    not (DESK_DATA / "desk" / "real_static_scene.png").is_file()
-    or not (DESK_DATA / "models" / "stanford-bunny.obj").is_file(),
-    reason="../shared/data (desk photo, Stanford bunny) is not beside the checkout",
-)
-SMALL = {"rsm_resolution": 128, "lpv_resolution": 16, "propagation_steps": 16}
-
-
-def _project(camera, points) -> np.ndarray:
-    pose = camera.world_to_camera
-    rvec, _ = cv2.Rodrigues(pose[:3, :3])
-    uv, _ = cv2.projectPoints(np.asarray(points, np.float64).reshape(-1, 1, 3), rvec, pose[:3, 3], camera.K,
-                              camera.distortion)
-    return uv.reshape(-1, 2)
-
-
-@pytest.fixture(scope="module")
-def desk(gl_context):
-    from deltafield.scene.loader import load_scene
-
-    scene = load_scene(DESK_SCENE).with_settings(**SMALL)
-    renderer = open_renderer(scene, gl_context)  # not released: that would end the shared context
-    renderer.render_frame()
-    return scene, renderer, renderer.images()
-
-
-@needs_desk
-def test_bunny_stands_on_the_marker(desk):
-    scene, _, images = desk
-    (u, v), = _project(scene.camera, [[0.0, 0.0, 0.0]])
-    assert images.mask[int(round(v)), int(round(u))], f"the marker centre ({u:.1f}, {v:.1f}) is not on O"
-    # Upright and about 9 cm tall, base on the desk, centred on the marker.
-    lo, hi = scene.synthetic[0].bounds_world()
-    assert abs(lo[1]) < 1e-6 and 0.08 < hi[1] < 0.10
-    assert np.all(np.abs(0.5 * (lo + hi)[[0, 2]]) < 1e-3)
-
-
-@needs_desk
-def test_shadow_falls_away_from_the_light(desk):
-    scene, _, images = desk
-    sun = max((light for light in scene.lights if isinstance(light, DirectionalLight)),
-              key=lambda light: float(np.sum(light.irradiance_w_m2)))
-    travel = np.array([sun.direction_world[0], 0.0, sun.direction_world[2]])
-    travel /= np.linalg.norm(travel)
-    lo, hi = scene.synthetic[0].bounds_world()
-    base = np.array([0.5 * (lo[0] + hi[0]), 0.0, 0.5 * (lo[2] + hi[2])])
-    reach = 0.5 * float(np.max(hi - lo))  # about the footprint's half-size
-    delta = (images.composite - images.background).mean(axis=2)
-    shadow_uv = _project(scene.camera, [base + travel * (reach + d) for d in (0.03, 0.05)])
-    far_uv = _project(scene.camera, [base - travel * (reach + 0.15)])  # towards the light, outside the volume
-    for u, v in shadow_uv:
-        i, j = int(round(u)), int(round(v))
-        assert not images.mask[j, i], "the shadow sample is hidden by O"
-        assert delta[j, i] < -0.02, f"no shadow at ({i}, {j}): delta {delta[j, i]:.4f}"
-    for u, v in far_uv:
-        assert delta[int(round(v)), int(round(u))] == 0.0
-
-
-@needs_desk
-def test_desk_lights_are_registered_to_the_photo(desk):
-    """The file's irradiances are the registration's result (on the desk inside the
-    volume): fitting them again gives 1."""
-    scene, renderer, _ = desk
-    ids, positions = renderer.real_surfaces()
-    render = renderer.render_real_scene()
-    near = (ids > 0) & in_volume(renderer, positions)
-    assert near.sum() > 10_000
-    fit = fit_light_scale(scene.background_rgb, render, near, "scale_and_white_balance")
-    assert fit.scale == pytest.approx(1.0, abs=0.02) and np.allclose(fit.white_balance, 1.0, atol=0.02)
-    # The whole view is dimmer on average (the window's light falls off across the desk).
-    assert 0.6 < fit_light_scale(scene.background_rgb, render, ids > 0, "scale").scale < 0.95
-
-
-# -- registration, synthetic -------------------------------------------------------
 
 def _synthetic_render(seed=0, shape=(60, 80)):
     rng = np.random.default_rng(seed)
@@ -193,10 +109,8 @@ def test_register_renderer_scales_lights_and_estimates_albedo(gl_context):
     """On a GL render: a photo 1.7 x the render of the real scene gives a scale of 1.7;
     a second real mesh marked from_photo gets the albedo the photo implies."""
     from deltafield.methods import open_renderer
-    from deltafield.scene.demo import demo_scene
-    from deltafield.scene.model import Settings
 
-    scene = demo_scene(160, 120, Settings(lpv_resolution=8, propagation_steps=4, rsm_resolution=64))
+    scene = demo(160, 120, TINY)
     renderer = open_renderer(scene, gl_context)
     assert len(scene.real) >= 2
     photo = 1.7 * renderer.render_real_scene()
