@@ -76,8 +76,9 @@ class Settings:
         16, "cones per receiver of the `dvct` method, tiling the hemisphere (equal solid angles 2 pi / count, "
         "docs/radiometry.md)")
     dvct_start_cells: float = setting(
-        1.0, "where `dvct`'s cones start, in cells along the receiver's normal (nearer, a surface lights "
-        "itself through the cells it lies in)", unit="cells", ge=0.5, le=4.0)
+        2.0, "where `dvct`'s cones start, in cells along the receiver's normal: a trilinear sample reads cells up to "
+        "one cell from where it is taken and a surface lies anywhere in its cell, so nearer than two cells a cone "
+        "reads its own surface's opacity and emission", unit="cells", ge=0.5, le=4.0)
     dvct_gather_scale: Literal[1, 2, 4] = setting(
         4, "`dvct` gathers one pixel per scale x scale and brings it to every pixel by a depth- and normal-aware "
         "upsampling (docs/evaluation.md measures the error it costs)", unit="pixels")
