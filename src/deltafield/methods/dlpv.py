@@ -19,17 +19,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..gpu.lpv import Atlas, SHVolumes
+from ..gpu.lpv import SHVolumes
 from ..gpu.occlusion import object_opacity
 from ..gpu.passes.combine import CombinePass
-from ..gpu.passes.compact import CompactPass
 from ..gpu.passes.composite import CompositeVariant
-from ..gpu.passes.inject import InjectFieldPass, InjectPass
 from ..gpu.passes.propagate import PropagatePass
 from ..gpu.passes.publish import PublishPass
-from ..gpu.passes.resolve import ResolvePass
 from .base import Renderer
 from .dr import DRRenderer
+from .injection import RSMInjection
 from .registry import register
 
 VOLUME_SETTINGS = ("propagation_steps", "vpl_offset_cells", "lookup_offset_cells",
@@ -55,7 +53,7 @@ def propagate_delta(combine: CombinePass, propagate: PropagatePass, delta: SHVol
         combine.run(source=blocked.accum, target=delta.accum, target_fields=delta.count, scale=-1.0)
 
 
-class DeltaVolumeFrame:
+class DeltaVolumeFrame(RSMInjection):
     """The volume half of a frame, shared by ``dlpv`` and ``dlpv_sm`` (a mixin
     of Renderer: it fills the hooks of the volume's passes)."""
 
@@ -63,15 +61,10 @@ class DeltaVolumeFrame:
 
     def set_up_method(self) -> None:
         ctx, s = self.ctx, self.scene.settings
-        self.compact_pass = CompactPass.shared(ctx)
-        self.inject_pass = InjectPass.shared(ctx)
-        self.inject_field_pass = InjectFieldPass.shared(ctx)
-        self.resolve_pass = ResolvePass.shared(ctx)
+        self.set_up_injection("delta")
         self.combine_pass = CombinePass.shared(ctx)
         self.propagate_pass = PropagatePass.shared(ctx)
         self.publish_pass = PublishPass.shared(ctx)
-        self.texel_list = self.compact_pass.make_list(s.rsm_resolution, "delta.texels")
-        self.atlas = Atlas.make(ctx, s.lpv_resolution, "delta")
         # Published triple 0: what real surfaces read; triple 1: the delta's
         # indirect part, which lights O with the LPV of mu.
         self.delta = SHVolumes(ctx, s.lpv_resolution, 2 if self.propagates_direct_delta else 1, "dlpv", outputs=2)
@@ -85,34 +78,19 @@ class DeltaVolumeFrame:
                 self.opacity.label = "object_opacity"
 
     def build_static(self) -> None:
-        s = self.scene.settings
-        self.atlas.clear()
-        for light, view in zip(self.scene.lights, self.views):
-            self.rsm_pass.run(meshes=self.real, light=light, view=view, rsm=self.rsm_mu)
-            self.inject_field_pass.run(rsm=self.rsm_mu, grid=self.grid, settings=s, atlas=self.atlas)
-        self.resolve_pass.run(atlas=self.atlas, triple=self.atlas.indirect, volumes=self.lpv_mu)
-        self.propagate_pass.run(opacity=None, volumes=self.lpv_mu, steps=s.propagation_steps)
+        self.inject_real_scene()
+        self.resolve(self.atlas.indirect, self.lpv_mu)
+        self.propagate_pass.run(opacity=None, volumes=self.lpv_mu, steps=self.scene.settings.propagation_steps)
         self.publish_pass.run(unpropagated=None, volumes=self.lpv_mu)
-
-    def begin_frame(self, stage) -> None:
-        with stage("inject"):
-            self.atlas.clear()
-
-    def inject_light(self, stage) -> None:
-        """This light's delta into the atlas (its RSMs are in place)."""
-        with stage("inject"):
-            self.compact_pass.run(rsm_rho=self.rsm_rho, rsm_mu=self.rsm_mu, texel_list=self.texel_list)
-            self.inject_pass.run(rsm_rho=self.rsm_rho, rsm_mu=self.rsm_mu, texel_list=self.texel_list,
-                                 grid=self.grid, settings=self.scene.settings, atlas=self.atlas)
 
     def end_lights(self, stage) -> None:
         s, atlas, delta = self.scene.settings, self.atlas, self.delta
         with stage("inject"):
             if delta.count == 2:  # the direct delta diffuses with the bounce; O reads the bounce alone
-                self.resolve_pass.run(atlas=atlas, triple=atlas.everything, volumes=delta, index=0)
-                self.resolve_pass.run(atlas=atlas, triple=atlas.indirect, volumes=delta, index=1)
+                self.resolve(atlas.everything, delta, 0)
+                self.resolve(atlas.indirect, delta, 1)
             else:
-                self.resolve_pass.run(atlas=atlas, triple=atlas.indirect, volumes=delta, index=0)
+                self.resolve(atlas.indirect, delta, 0)
         with stage("propagate"):
             blocked = self.lpv_mu if s.blocked_bounce and self.opacity is not None else None
             propagate_delta(self.combine_pass, self.propagate_pass, delta, s.propagation_steps, self.opacity,
@@ -137,7 +115,8 @@ class DeltaVolumeFrame:
         }
 
     def release_method(self) -> None:
-        for obj in (self.texel_list, self.atlas, self.delta, self.lpv_mu, self.opacity):
+        self.release_injection()
+        for obj in (self.delta, self.lpv_mu, self.opacity):
             if obj is not None:
                 obj.release()
 

@@ -28,17 +28,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..gpu.lpv import Atlas, SHVolumes
+from ..gpu.lpv import SHVolumes
 from ..gpu.occlusion import object_opacity
-from ..gpu.passes.compact import CompactPass
 from ..gpu.passes.cone_gather import ConeGatherPass
 from ..gpu.passes.downsample import DownsamplePass, mip_texture
-from ..gpu.passes.inject import InjectFieldPass, InjectPass
 from ..gpu.passes.publish import PublishPass
-from ..gpu.passes.resolve import ResolvePass
 from ..oracle.cones import extinction
 from .base import read_rgb
 from .dr import DRRenderer
+from .injection import RSMInjection
 from .registry import register
 
 
@@ -64,19 +62,14 @@ class ConeVolumes:
           help="delta voxel cone tracing: dr's shadows plus the indirect delta (O's bounce, the bounce it "
                "removes and the bounce it blocks) gathered by cones through the real scene's and the delta's "
                "volumes")
-class DVCTRenderer(DRRenderer):
+class DVCTRenderer(RSMInjection, DRRenderer):
 
     def set_up_method(self) -> None:
         ctx, s, grid = self.ctx, self.scene.settings, self.grid
-        self.compact_pass = CompactPass.shared(ctx)
-        self.inject_pass = InjectPass.shared(ctx)
-        self.inject_field_pass = InjectFieldPass.shared(ctx)
-        self.resolve_pass = ResolvePass.shared(ctx)
+        self.set_up_injection("dvct")
         self.publish_pass = PublishPass.shared(ctx)
         self.downsample_pass = DownsamplePass.shared(ctx)
         self.gather_pass = ConeGatherPass.shared(ctx)
-        self.texel_list = self.compact_pass.make_list(s.rsm_resolution, "dvct.texels")
-        self.atlas = Atlas.make(ctx, s.lpv_resolution, "dvct")
         n = grid.resolution
         sigma = {name: extinction(object_opacity(grid, meshes), grid.cell_size_m).astype(np.float32)
                  for name, meshes in (("real", self.scene.real), ("object", self.synthetic_inside))}
@@ -92,30 +85,19 @@ class DVCTRenderer(DRRenderer):
 
     def build_static(self) -> None:
         """The real scene's emission: every light's VPLs of mu, once."""
-        s = self.scene.settings
-        self.atlas.clear()
-        for light, view in zip(self.scene.lights, self.views):
-            self.rsm_pass.run(meshes=self.real, light=light, view=view, rsm=self.rsm_mu)
-            self.inject_field_pass.run(rsm=self.rsm_mu, grid=self.grid, settings=s, atlas=self.atlas)
+        self.inject_real_scene()
         self._publish(self.volumes.real)
 
     def _publish(self, volumes: SHVolumes) -> None:
         """The atlas's VPLs (its indirect triple) into ``volumes``' textures and their mip chains."""
-        self.resolve_pass.run(atlas=self.atlas, triple=self.atlas.indirect, volumes=volumes)
+        self.resolve(self.atlas.indirect, volumes)
         self.publish_pass.run(unpropagated=None, volumes=volumes)
         for texture in volumes.textures[0]:
             self.downsample_pass.run(texture=texture)
 
     # -- per frame ------------------------------------------------------------
-    def begin_frame(self, stage) -> None:
-        with stage("inject"):
-            self.atlas.clear()
-
     def light_passes(self, stage, index, light, view) -> None:
-        with stage("inject"):
-            self.compact_pass.run(rsm_rho=self.rsm_rho, rsm_mu=self.rsm_mu, texel_list=self.texel_list)
-            self.inject_pass.run(rsm_rho=self.rsm_rho, rsm_mu=self.rsm_mu, texel_list=self.texel_list,
-                                 grid=self.grid, settings=self.scene.settings, atlas=self.atlas)
+        self.inject_light(stage)
         super().light_passes(stage, index, light, view)
 
     def end_lights(self, stage) -> None:
@@ -144,5 +126,6 @@ class DVCTRenderer(DRRenderer):
         }
 
     def release_method(self) -> None:
-        for obj in (self.texel_list, self.atlas, self.volumes, self.gather_targets):
-            obj.release()
+        self.release_injection()
+        self.volumes.release()
+        self.gather_targets.release()
