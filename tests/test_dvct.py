@@ -146,7 +146,7 @@ def test_cone_gather_matches_the_oracle(ctx):
     targets = gather.make_targets(size, direct, 1)
     targets.into_direct.clear(0.0, 0.0, 0.0, 0.0)
     grid = LPVGrid(ORIGIN, CELL, n)
-    for count in (9, 16):
+    for count in (9, 64):
         targets.into_direct.clear(0.0, 0.0, 0.0, 0.0)
         gather.run(gbuffer=gbuffer, grid=grid, volumes=volumes, targets=targets, cone_count=count, start_cells=1.0)
         got = np.frombuffer(targets.gather.read(), np.float32).reshape(2, 4, 4)[..., :3]
@@ -185,10 +185,10 @@ def test_the_sphere_tints_the_table_and_its_shadow_removes_bounce(ctx):
     """Beside the sphere's lit side the table gains the yellow sphere's bounce and
     loses some of the red card's, which the sphere now blocks: green up, blue
     about nothing, red below green (the path tracer: +0.002, +0.032, -0.000 there
-    on the 320x240 demo; dvct measured -0.088, +0.020, -0.006 here: the card's
+    on the 320x240 demo; dvct (32 cones) measured -0.108, +0.025, -0.007 here: the card's
     light over-blocked, the sphere's bounce too weak); on its shadow side, where
     the sphere blocks the card's bounce and the table no longer reflects, red
-    goes down (path tracer -0.091, dvct -0.030)."""
+    goes down (path tracer -0.091, dvct -0.020)."""
     with open_renderer(_tiny(), ctx) as renderer:
         renderer.render_frame()
         gather = renderer.read("cone_gather")

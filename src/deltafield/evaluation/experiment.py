@@ -53,7 +53,8 @@ class Plan:
     flicker_spp: int = 1024
     # dvct at its defaults (the first) and at the other settings of the sweep.
     dvct: tuple[tuple[str, tuple], ...] = (
-        ("dvct", ()), ("dvct 9 cones", (("dvct_cones", 9),)), ("dvct 32 cones", (("dvct_cones", 32),)),
+        ("dvct", ()), ("dvct 9 cones", (("dvct_cones", 9),)), ("dvct 16 cones", (("dvct_cones", 16),)),
+        ("dvct 64 cones", (("dvct_cones", 64),)),
         ("dvct full-res gather", (("dvct_gather_scale", 1),)), ("dvct volume x8", (("volume_scale", 8.0),)),
         ("dvct 64^3", (("lpv", 64),)))
 

@@ -44,7 +44,7 @@ from . import sh
 T_MIN = 0.01
 # A cell fully covered (alpha 1) would have infinite extinction: cap the optical depth of one cell.
 MAX_CELL_OPTICAL_DEPTH = 8.0
-CONE_COUNTS = (6, 9, 16, 32)
+CONE_COUNTS = (6, 9, 16, 32, 64)
 
 
 def cone_set(count: int) -> tuple[np.ndarray, np.ndarray, float]:

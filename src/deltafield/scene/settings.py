@@ -72,9 +72,10 @@ class Settings:
         "Off by default: measured against the path tracer it helps on one scene of three at 32 steps, two of "
         "three at 8 (docs/evaluation.md)", valid="needs `object_occlusion = true`")
     dir_vpls: int = setting(256, "VPLs of the `dir` method, per set (delta and object)", ge=1, le=4096)
-    dvct_cones: Literal[6, 9, 16, 32] = setting(
-        16, "cones per receiver of the `dvct` method, tiling the hemisphere (equal solid angles 2 pi / count, "
-        "docs/radiometry.md)")
+    dvct_cones: Literal[6, 9, 16, 32, 64] = setting(
+        32, "cones per receiver of the `dvct` method, tiling the hemisphere (equal solid angles 2 pi / count, "
+        "docs/radiometry.md); the error falls with the count on every evaluated scene and the cost grows with "
+        "it (docs/evaluation.md)")
     dvct_start_cells: float = setting(
         2.0, "where `dvct`'s cones start, in cells along the receiver's normal: a trilinear sample reads cells up to "
         "one cell from where it is taken and a surface lies anywhere in its cell, so nearer than two cells a cone "

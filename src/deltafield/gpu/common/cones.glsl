@@ -7,7 +7,7 @@
 #include "common/sh.glsl"
 #include "common/volume.glsl"
 
-const int MAX_CONES = 32;
+const int MAX_CONES = 64;
 const float T_MIN = 0.01;
 
 uniform sampler3D u_sigma_real;     // extinction, 1/m, mip chain

@@ -18,7 +18,7 @@ from ...oracle.cones import cone_set
 from .. import programs
 from .base import RenderPass, bind_textures, colour_target
 
-MAX_CONES = 32
+MAX_CONES = 64  # as common/cones.glsl
 
 
 @dataclass
