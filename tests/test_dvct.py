@@ -25,13 +25,15 @@ CELL = 0.1
 ORIGIN = np.array([-0.4, 0.0, -0.4])
 
 
-def _empty_volumes(n, emission_delta=None, emission_real=None, sigma_real=None, sigma_object=None):
+def _empty_volumes(n, emission_delta=None, emission_real=None, sigma_real=None, sigma_object=None,
+                   emission_object=None):
     zero = np.zeros((n, n, n))
     zero_sh = np.zeros((n, n, n, 3, 4))
     return {"sigma_real": cones.mip_chain(zero if sigma_real is None else sigma_real),
             "sigma_object": cones.mip_chain(zero if sigma_object is None else sigma_object),
             "emission_real": cones.mip_chain(zero_sh if emission_real is None else emission_real),
-            "emission_delta": cones.mip_chain(zero_sh if emission_delta is None else emission_delta)}
+            "emission_delta": cones.mip_chain(zero_sh if emission_delta is None else emission_delta),
+            "emission_object": cones.mip_chain(zero_sh if emission_object is None else emission_object)}
 
 
 def test_cone_sets_tile_the_hemisphere_and_a_uniform_sky_gives_pi_l():
@@ -102,6 +104,25 @@ def test_an_occluder_in_rho_blocks_the_real_light_behind_it():
     assert np.array_equal(e_rho, e_mu)
 
 
+def test_o_does_not_block_its_own_light():
+    """O's own emission sits in O's cells; its light leaves O outwards, so O's
+    extinction does not dim it, while it does dim the real light behind O."""
+    n = 16
+    own = np.zeros((n, n, n, 3, 4))
+    own[6] = sh.vpl_coeffs(np.ones(3), np.array([0.0, 0.0, -1.0]))
+    wall = np.zeros((n, n, n))
+    wall[6] = cones.extinction(0.9, CELL)
+    x = (np.array([8, 8, 1]) + 0.5) * CELL
+    normal = np.array([0.0, 0.0, 1.0])
+    free, _ = cones.gather(x, normal, 16, _empty_volumes(n, emission_object=own), np.zeros(3), CELL, 1.0)
+    walled, _ = cones.gather(x, normal, 16, _empty_volumes(n, emission_object=own, sigma_object=wall),
+                             np.zeros(3), CELL, 1.0)
+    assert free[0] > 0 and np.array_equal(free, walled)
+    as_delta, _ = cones.gather(x, normal, 16, _empty_volumes(n, emission_delta=own, sigma_object=wall),
+                               np.zeros(3), CELL, 1.0)
+    assert as_delta[0] < 0.8 * free[0]  # measured 0.69: the wall dims the light emitted in its cells
+
+
 def _gpu_volumes(ctx, vol):
     n = vol["sigma_real"][0].shape[0]
     down = DownsamplePass(ctx)
@@ -110,14 +131,14 @@ def _gpu_volumes(ctx, vol):
         sigma[name] = mip_texture(ctx, n, 1, name, vol[name][0].astype("f4").tobytes())
         down.run(texture=sigma[name])
     emission = {}
-    for name in ("emission_real", "emission_delta"):
+    for name in ("emission_real", "emission_delta", "emission_object"):
         emission[name] = SHVolumes(ctx, n, 1, name, mipmapped=True)
         emission[name].upload([vol[name][0]])
         PublishPass(ctx).run(unpropagated=None, volumes=emission[name])
         for tex in emission[name].textures[0]:
             down.run(texture=tex)
     return ConeVolumes(sigma["sigma_real"], sigma["sigma_object"], emission["emission_real"],
-                       emission["emission_delta"])
+                       emission["emission_delta"], emission["emission_object"])
 
 
 def test_cone_gather_matches_the_oracle(ctx):
@@ -126,6 +147,7 @@ def test_cone_gather_matches_the_oracle(ctx):
     sparse = rng.uniform(size=(n, n, n)) < 0.3
     vol = _empty_volumes(n, emission_real=rng.uniform(0, 1, (n, n, n, 3, 4)) * sparse[..., None, None],
                          emission_delta=rng.normal(0, 0.3, (n, n, n, 3, 4)) * sparse[..., None, None],
+                         emission_object=rng.uniform(0, 1, (n, n, n, 3, 4)) * ~sparse[..., None, None],
                          sigma_real=rng.uniform(0, 6, (n, n, n)) * (rng.uniform(size=(n, n, n)) < 0.2),
                          sigma_object=rng.uniform(0, 6, (n, n, n)) * (rng.uniform(size=(n, n, n)) < 0.2))
     volumes = _gpu_volumes(ctx, vol)
@@ -185,10 +207,10 @@ def test_the_sphere_tints_the_table_and_its_shadow_removes_bounce(ctx):
     """Beside the sphere's lit side the table gains the yellow sphere's bounce and
     loses some of the red card's, which the sphere now blocks: green up, blue
     about nothing, red below green (the path tracer: +0.002, +0.032, -0.000 there
-    on the 320x240 demo; dvct (32 cones) measured -0.108, +0.025, -0.007 here: the card's
+    on the 320x240 demo; dvct (32 cones) measured -0.072, +0.049, -0.004 here: the card's
     light over-blocked, the sphere's bounce too weak); on its shadow side, where
     the sphere blocks the card's bounce and the table no longer reflects, red
-    goes down (path tracer -0.091, dvct -0.020)."""
+    goes down (path tracer -0.091, dvct -0.018)."""
     with open_renderer(_tiny(), ctx) as renderer:
         renderer.render_frame()
         gather = renderer.read("cone_gather")

@@ -11,7 +11,8 @@ chain (``oracle/cones.py`` has the radiometry and is the tests' oracle):
   lights; ``build_static``);
 * the delta's emission: the RSM texels that differ between rho and mu, O's lit
   surface + and the real surface O shadows - (compacted and injected each
-  frame, as the DLPV does, but not propagated).
+  frame, as the DLPV does, but not propagated), O's own apart: its light
+  leaves O's surface outwards and O's cells must not block it.
 
 Each cone is marched once for rho (real + delta emission through real + O)
 and mu (real through real); real receivers get the difference, so the bounce
@@ -43,19 +44,18 @@ from .registry import register
 @dataclass
 class ConeVolumes:
     """What the cones read: extinction (1/m) of the real scene and of O, and the
-    emission (SH intensity per cell) of the real scene and of the delta, each a
-    3D texture with its mip chain."""
+    emission (SH intensity per cell) of the real scene, of the delta on the
+    real surfaces and of O's own surface, each a 3D texture with its mip chain."""
 
     sigma_real: object
     sigma_object: object
     real: SHVolumes
     delta: SHVolumes
+    object: SHVolumes
 
     def release(self) -> None:
-        self.sigma_real.release()
-        self.sigma_object.release()
-        self.real.release()
-        self.delta.release()
+        for obj in (self.sigma_real, self.sigma_object, self.real, self.delta, self.object):
+            obj.release()
 
 
 @register("dvct", settings=("vpl_offset_cells", "dvct_cones", "dvct_start_cells", "dvct_gather_scale"),
@@ -63,6 +63,7 @@ class ConeVolumes:
                "removes and the bounce it blocks) gathered by cones through the real scene's and the delta's "
                "volumes")
 class DVCTRenderer(RSMInjection, DRRenderer):
+    split_object_vpls = True
 
     def set_up_method(self) -> None:
         ctx, s, grid = self.ctx, self.scene.settings, self.grid
@@ -77,7 +78,8 @@ class DVCTRenderer(RSMInjection, DRRenderer):
             mip_texture(ctx, n, 1, "dvct.sigma_real", np.ascontiguousarray(sigma["real"]).tobytes()),
             mip_texture(ctx, n, 1, "dvct.sigma_object", np.ascontiguousarray(sigma["object"]).tobytes()),
             SHVolumes(ctx, n, 1, "dvct.real", mipmapped=True),
-            SHVolumes(ctx, n, 1, "dvct.delta", mipmapped=True))
+            SHVolumes(ctx, n, 1, "dvct.delta", mipmapped=True),
+            SHVolumes(ctx, n, 1, "dvct.object", mipmapped=True))
         for texture in (self.volumes.sigma_real, self.volumes.sigma_object):
             self.downsample_pass.run(texture=texture)
         self.gather_targets = self.gather_pass.make_targets(self.gbuffer.size, self.direct_tex,
@@ -88,9 +90,9 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         self.inject_real_scene()
         self._publish(self.volumes.real)
 
-    def _publish(self, volumes: SHVolumes) -> None:
-        """The atlas's VPLs (its indirect triple) into ``volumes``' textures and their mip chains."""
-        self.resolve(self.atlas.indirect, volumes)
+    def _publish(self, volumes: SHVolumes, triple=None) -> None:
+        """An atlas triple (default its VPLs) into ``volumes``' textures and their mip chains."""
+        self.resolve(self.atlas.indirect if triple is None else triple, volumes)
         self.publish_pass.run(unpropagated=None, volumes=volumes)
         for texture in volumes.textures[0]:
             self.downsample_pass.run(texture=texture)
@@ -101,8 +103,9 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         super().light_passes(stage, index, light, view)
 
     def end_lights(self, stage) -> None:
-        with stage("propagate"):  # the volume's work: no propagation, its mip chain
-            self._publish(self.volumes.delta)
+        with stage("propagate"):  # the volumes' work: no propagation, their mip chains
+            self._publish(self.volumes.delta)  # the atlas's second triple: every VPL but O's
+            self._publish(self.volumes.object, self.atlas.everything)  # its first: O's own VPLs
         with stage("composite"):
             self.gather(self.gbuffer)
 
@@ -116,12 +119,13 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         self.gather(gbuffer_mu)
 
     def volume_dc(self) -> np.ndarray:
-        return self.volumes.delta.read_published(0)[..., 0]
+        return (self.volumes.delta.read_published(0) + self.volumes.object.read_published(0))[..., 0]
 
     def readable(self) -> dict:
         return super().readable() | {
             "cone_gather": lambda: read_rgb(self.gather_targets.gather),
             "delta_emission_volume": lambda: self.volumes.delta.read_published(0),
+            "object_emission_volume": lambda: self.volumes.object.read_published(0),
             "real_emission_volume": lambda: self.volumes.real.read_published(0),
         }
 

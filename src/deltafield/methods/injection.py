@@ -38,12 +38,17 @@ class RSMInjection:
         with stage("inject"):
             self.atlas.clear()
 
+    # False: the DLPV's delta (all four terms); dvct keeps O's own VPLs apart.
+    split_object_vpls = False
+
     def inject_light(self, stage) -> None:
         """This light's delta into the atlas (its RSMs are in place)."""
+        first_object_id = len(self.real) + 1 if self.split_object_vpls else None
         with stage("inject"):
             self.compact_pass.run(rsm_rho=self.rsm_rho, rsm_mu=self.rsm_mu, texel_list=self.texel_list)
             self.inject_pass.run(rsm_rho=self.rsm_rho, rsm_mu=self.rsm_mu, texel_list=self.texel_list,
-                                 grid=self.grid, settings=self.scene.settings, atlas=self.atlas)
+                                 grid=self.grid, settings=self.scene.settings, atlas=self.atlas,
+                                 first_object_id=first_object_id)
 
     def resolve(self, triple, volumes, index: int = 0) -> None:
         self.resolve_pass.run(atlas=self.atlas, triple=triple, volumes=volumes, index=index)

@@ -120,9 +120,13 @@ def trace_pair(origin_world, direction, omega: float, volumes: dict, origin_grid
                start_cells: float, receiver_is_object: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """RGB radiance arriving at ``origin_world`` along the cone ``direction``
     in rho and in mu, marched together (``volumes``: mip chains of
-    "sigma_real", "sigma_object", "emission_real", "emission_delta").
+    "sigma_real", "sigma_object", "emission_real", "emission_delta" (the
+    delta's VPLs but O's own), "emission_object" (O's own VPLs)).
 
-    rho: emission real + delta, extinction real + O; mu: real alone. A trace
+    rho: emission real + delta (the real surfaces O shadows, -) through
+    extinction real + O, and O's own emission through the real scene's
+    extinction alone (it leaves O's surface outwards: O's cells must not
+    block it, as trilinear filtering would have them do); mu: real alone. A trace
     stops adding once its transmittance is below T_MIN; the march ends when
     both have, or at the volume's edge. On O's own receivers (``receiver_is_
     object``) rho's extinction leaves O out: a cone starting on O would
@@ -145,13 +149,18 @@ def trace_pair(origin_world, direction, omega: float, volumes: dict, origin_grid
         dt = footprint
         real = sample(volumes["emission_real"], cell, lod)  # (3, 4)
         delta = sample(volumes["emission_delta"], cell, lod)
+        own = sample(volumes["emission_object"], cell, lod)
         sigma_real = float(sample(volumes["sigma_real"], cell, lod))
         sigma_object = 0.0 if receiver_is_object else float(sample(volumes["sigma_object"], cell, lod))
-        for name, coeffs, sigma in (("rho", real + delta, sigma_real + sigma_object), ("mu", real, sigma_real)):
-            if transmittance[name] >= T_MIN:
-                intensity = lobe_intensity(coeffs, toward)
-                radiance[name] = radiance[name] + transmittance[name] * intensity / s ** 3 * dt
-                transmittance[name] *= np.exp(-sigma * dt)
+        if transmittance["rho"] >= T_MIN:
+            radiance["rho"] = radiance["rho"] + transmittance["rho"] * lobe_intensity(real + delta, toward) / s ** 3 * dt
+        if transmittance["mu"] >= T_MIN:
+            # O's own light leaves O's surface outwards: O's cells do not block it
+            # (mu's transmittance is the real scene's alone).
+            radiance["rho"] = radiance["rho"] + transmittance["mu"] * lobe_intensity(own, toward) / s ** 3 * dt
+            radiance["mu"] = radiance["mu"] + transmittance["mu"] * lobe_intensity(real, toward) / s ** 3 * dt
+        transmittance["rho"] *= np.exp(-(sigma_real + sigma_object) * dt)
+        transmittance["mu"] *= np.exp(-sigma_real * dt)
         t += dt
     return radiance["rho"], radiance["mu"]
 

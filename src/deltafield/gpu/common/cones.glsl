@@ -13,7 +13,8 @@ const float T_MIN = 0.01;
 uniform sampler3D u_sigma_real;     // extinction, 1/m, mip chain
 uniform sampler3D u_sigma_object;
 uniform sampler3D u_real_r, u_real_g, u_real_b;     // emission SH (intensity per cell), mip chain
-uniform sampler3D u_delta_r, u_delta_g, u_delta_b;
+uniform sampler3D u_delta_r, u_delta_g, u_delta_b;     // the delta's VPLs but O's own
+uniform sampler3D u_object_r, u_object_g, u_object_b;  // O's own VPLs
 uniform int u_cone_count;
 uniform vec4 u_cones[MAX_CONES];    // local direction (about +z), weight
 uniform float u_cone_solid_angle;
@@ -58,16 +59,17 @@ vec3 cone_delta_irradiance(vec3 x, vec3 n, bool object_receiver) {
             vec3 uvw = cell / n_cells;
             vec3 real = emission(u_real_r, u_real_g, u_real_b, uvw, lod, toward);
             vec3 delta = emission(u_delta_r, u_delta_g, u_delta_b, uvw, lod, toward);
+            vec3 own = emission(u_object_r, u_object_g, u_object_b, uvw, lod, toward);
             float sigma_real = textureLod(u_sigma_real, uvw, lod).r;
             float sigma_object = object_receiver ? 0.0 : textureLod(u_sigma_object, uvw, lod).r;
-            if (t_rho >= T_MIN) {
-                l_rho += t_rho * max(real + delta, vec3(0.0)) * inv_volume * dt;
-                t_rho *= exp(-(sigma_real + sigma_object) * dt);
-            }
+            if (t_rho >= T_MIN) l_rho += t_rho * max(real + delta, vec3(0.0)) * inv_volume * dt;
             if (t_mu >= T_MIN) {
+                // O's own light leaves O's surface outwards: O's cells do not block it.
+                l_rho += t_mu * max(own, vec3(0.0)) * inv_volume * dt;
                 l_mu += t_mu * max(real, vec3(0.0)) * inv_volume * dt;
-                t_mu *= exp(-sigma_real * dt);
             }
+            t_rho *= exp(-(sigma_real + sigma_object) * dt);
+            t_mu *= exp(-sigma_real * dt);
             t += dt;
         }
         e_rho += u_cones[k].w * l_rho;

@@ -39,7 +39,8 @@ class GatherTargets:
 class ConeGatherPass(RenderPass):
     name = "cone_gather"
     reads = {"gbuffer": "GBuffer of the receivers", "grid": "LPVGrid",
-             "volumes": "ConeVolumes: extinction of the real scene and O, emission of the real scene and the delta"}
+             "volumes": "ConeVolumes: extinction of the real scene and O, emission of the real scene, the delta "
+                        "and O"}
     writes = {"targets": "GatherTargets: added to the direct irradiance, and alone"}
     options = {"cone_count": "cones per receiver (oracle.cones.CONE_COUNTS)",
                "start_cells": "where cones start, in cells from the surface"}
@@ -66,7 +67,8 @@ class ConeGatherPass(RenderPass):
         targets.alone.clear(0.0, 0.0, 0.0, 0.0)
         samplers = {"u_pos_id": gbuffer.pos_id, "u_normal": gbuffer.normal, "u_albedo": gbuffer.albedo}
         samplers.update(u_sigma_real=volumes.sigma_real, u_sigma_object=volumes.sigma_object)
-        for prefix, triple in (("u_real", volumes.real.textures[0]), ("u_delta", volumes.delta.textures[0])):
+        for prefix, triple in (("u_real", volumes.real.textures[0]), ("u_delta", volumes.delta.textures[0]),
+                               ("u_object", volumes.object.textures[0])):
             samplers.update({f"{prefix}_{ch}": tex for ch, tex in zip("rgb", triple)})
         bind_textures(prog, samplers)
         self._cone_uniforms(prog, grid, cone_count, start_cells)

@@ -21,9 +21,10 @@ from .base import RenderPass, bind_textures
 class _Injection:
     """The shader of both injection passes, in one variant."""
 
-    def __init__(self, ctx, delta: bool):
+    def __init__(self, ctx, delta: bool, object_split: bool = False):
         self.ctx = ctx
-        self.prog = programs.program(ctx, "inject", ("vert", "frag"), {"DELTA_MODE": int(delta)})
+        self.prog = programs.program(ctx, "inject", ("vert", "frag"),
+                                     {"DELTA_MODE": int(delta), "OBJECT_SPLIT": int(object_split)})
         self.vao = ctx.vertex_array(self.prog, [])
 
     def begin(self, rsm_a, rsm_b, grid: LPVGrid, settings, atlas: Atlas):
@@ -42,10 +43,12 @@ class _Injection:
                              "u_mu_flux_in": rsm_b.flux_in})
         grid.set_uniforms(prog)
         prog["u_rsm_resolution"].value = rsm_a.resolution
-        prog["u_vpl_offset_cells"].value = float(settings.vpl_offset_cells)
-        prog["u_lookup_offset_cells"].value = float(settings.lookup_offset_cells)
-        if "u_direct_rho_term" in prog:
-            prog["u_direct_rho_term"].value = settings.direct_injection == "two_step"
+        # A variant without direct terms (OBJECT_SPLIT) has no use for the last two.
+        for name, value in (("u_vpl_offset_cells", float(settings.vpl_offset_cells)),
+                            ("u_lookup_offset_cells", float(settings.lookup_offset_cells)),
+                            ("u_direct_rho_term", settings.direct_injection == "two_step")):
+            if name in prog:
+                prog[name].value = value
         prog["u_atlas_tiles"].value = atlas.tiles
         prog["u_atlas_size"].value = atlas.size
 
@@ -56,25 +59,33 @@ class _Injection:
 
 
 class InjectPass(RenderPass):
-    """The delta: a compacted RSM pair, four points a texel."""
+    """The delta: a compacted RSM pair, four points a texel. With
+    ``first_object_id`` (dvct) VPLs only, split: O's own (rho's texels on O,
+    ids from ``first_object_id``) into the atlas's first triple alone, every
+    other VPL into the second alone."""
 
     name = "inject"
     reads = {"rsm_rho": "RSMTargets of the real scene with O", "rsm_mu": "RSMTargets of the real scene alone",
              "texel_list": "CompactPass's list for this RSM pair", "grid": "LPVGrid",
              "settings": "Settings (offsets, direct_injection)"}
     writes = {"atlas": "Atlas, added to (cleared by the caller)"}
+    options = {"first_object_id": "None: the DLPV's delta; an id: O's VPLs apart from the others"}
 
     def __init__(self, ctx):
         super().__init__(ctx)
-        self.injection = _Injection(ctx, delta=True)
+        self.injections = {split: _Injection(ctx, delta=True, object_split=split) for split in (False, True)}
 
-    def run(self, *, rsm_rho, rsm_mu, texel_list, grid: LPVGrid, settings, atlas: Atlas) -> None:
+    def run(self, *, rsm_rho, rsm_mu, texel_list, grid: LPVGrid, settings, atlas: Atlas,
+            first_object_id: float | None = None) -> None:
         import moderngl
 
+        injection = self.injections[first_object_id is not None]
         texel_list.texels.bind_to_storage_buffer(3)
-        self.injection.begin(rsm_rho, rsm_mu, grid, settings, atlas)
-        self.injection.vao.render_indirect(texel_list.draw_command, moderngl.POINTS, count=1)
-        self.injection.end()
+        injection.begin(rsm_rho, rsm_mu, grid, settings, atlas)
+        if first_object_id is not None:
+            injection.prog["u_first_object_id"].value = float(first_object_id)
+        injection.vao.render_indirect(texel_list.draw_command, moderngl.POINTS, count=1)
+        injection.end()
 
 
 class InjectFieldPass(RenderPass):

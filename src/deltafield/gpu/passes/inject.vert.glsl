@@ -34,7 +34,15 @@ uniform ivec2 u_atlas_size;
 flat out vec4 v_coef_r;
 flat out vec4 v_coef_g;
 flat out vec4 v_coef_b;
-flat out float v_direct;           // 1: direct term (DLPV only), 0: indirect (both targets)
+// 1: the point goes into the first atlas triple only (a direct term; with
+// OBJECT_SPLIT, a VPL on O), 0: into both.
+flat out float v_direct;
+#ifndef OBJECT_SPLIT
+#define OBJECT_SPLIT 0
+#endif
+// OBJECT_SPLIT (dvct): VPLs only, O's own (rho texels on O) in the first
+// triple alone, every other VPL (+ and -) in the second alone.
+uniform float u_first_object_id;
 
 void discard_point() {
     gl_Position = vec4(2.0, 2.0, 2.0, 1.0);   // outside the clip volume
@@ -56,6 +64,9 @@ void main() {
     }
     if (pos_id.w == 0.0) { discard_point(); return; }
     if (delta_mode && term == 2 && !u_direct_rho_term) { discard_point(); return; }
+#if OBJECT_SPLIT
+    if (term >= 2) { discard_point(); return; }
+#endif
 
     vec3 pos_world = pos_id.xyz;
     float sign_ = from_mu ? -1.0 : 1.0;
@@ -67,7 +78,7 @@ void main() {
         rgb = from_mu ? texelFetch(u_mu_flux, st, 0).rgb : texelFetch(u_rho_flux, st, 0).rgb;
         point_world = pos_world + n * (u_vpl_offset_cells * u_cell_size_m);
         lobe = sh_diffuse_emitter(1.0, n);
-        v_direct = 0.0;
+        v_direct = OBJECT_SPLIT != 0 && !from_mu && pos_id.w >= u_first_object_id ? 1.0 : 0.0;
     } else {
         // The light's flux arriving at the surface: where O blocks the light,
         // rho's texel lies on O and mu's on the real surface behind it, so the
