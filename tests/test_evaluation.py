@@ -37,16 +37,6 @@ def tiny_scene():
 
 
 @pytest.fixture(scope="module")
-def mi():
-    from deltafield.reference.render import configure_llvm_library, select_variant
-
-    configure_llvm_library()  # before the first import of drjit, which reads DRJIT_LIBLLVM_PATH
-    mitsuba = pytest.importorskip("mitsuba")
-    select_variant()
-    return mitsuba
-
-
-@pytest.fixture(scope="module")
 def evaluated(mi, tmp_path_factory):
     """The tiny demo with its references and TINY_PLAN's evaluation of it."""
     ev = eval_scene("demo", tiny_scene(), tmp_path_factory.mktemp("cache"), SPP, SPP, log=lambda _: None)

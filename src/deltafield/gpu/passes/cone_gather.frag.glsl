@@ -3,20 +3,14 @@
 // (location 1); at a reduced one (u_scale > 1) into its own target, which
 // cone_upsample.frag.glsl brings to the G-buffer's pixels.
 #include "common/cones.glsl"
+#include "common/gather_grid.glsl"
 
 uniform sampler2D u_pos_id;
 uniform sampler2D u_normal;
 uniform sampler2D u_albedo;
-uniform int u_scale;                // G-buffer pixels per gather pixel, along each axis
-uniform ivec2 u_gbuffer_size;
 
 layout(location = 0) out vec4 out_irradiance;
 layout(location = 1) out vec4 out_gather;
-
-// The G-buffer pixel a gather pixel stands for (cone_upsample.frag.glsl reads the same).
-ivec2 representative(ivec2 gather_px) {
-    return min(gather_px * u_scale + u_scale / 2, u_gbuffer_size - 1);
-}
 
 void main() {
     ivec2 st = representative(ivec2(gl_FragCoord.xy));

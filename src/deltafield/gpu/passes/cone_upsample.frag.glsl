@@ -5,20 +5,15 @@
 // across edges. A pixel with no alike neighbour (a thin part of O, an edge)
 // traces its own cones.
 #include "common/cones.glsl"
+#include "common/gather_grid.glsl"
 
 uniform sampler2D u_pos_id;
 uniform sampler2D u_normal;
 uniform sampler2D u_albedo;
 uniform sampler2D u_gather;         // reduced resolution
-uniform int u_scale;
-uniform ivec2 u_gbuffer_size;
 
 layout(location = 0) out vec4 out_irradiance;
 layout(location = 1) out vec4 out_gather;
-
-ivec2 representative(ivec2 gather_px) {
-    return min(gather_px * u_scale + u_scale / 2, u_gbuffer_size - 1);
-}
 
 void main() {
     ivec2 st = ivec2(gl_FragCoord.xy);
