@@ -10,7 +10,7 @@ A function is ``f(w) = sum_i c_i Y_i(w)``. An LPV cell holds, per RGB channel,
 the SH coefficients of the *intensity* (W/sr) of the light passing through it,
 as a function of the direction ``w`` in which that light travels.
 
-`common/sh.glsl` mirrors this file; `tests/test_sh.py` checks both agree.
+`common/sh.glsl` mirrors this file; `tests/test_oracle.py` checks both agree.
 """
 
 from __future__ import annotations

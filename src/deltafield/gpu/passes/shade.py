@@ -49,7 +49,7 @@ class ShadePass(RenderPass):
         # Half a texel along the normal, growing to one and a half towards
         # grazing light, and two towards the light clear a flat-shaded surface's
         # own depth (no acne on the demo sphere from 10 to 60 degrees elevation,
-        # tests/test_pipeline.py) while keeping the contact shadows that larger
+        # tests/test_frame.py) while keeping the contact shadows that larger
         # offsets erase (docs/evaluation.md: direct delta within 0.05-0.09 of
         # the path tracer's).
         prog["u_normal_offset_m"].value = NORMAL_OFFSET_TEXELS * view.texel_size_m
