@@ -118,22 +118,33 @@ def encode_exr(img: np.ndarray) -> bytes:
 def write_files_atomically(out_dir: str | Path, files: dict[str, bytes]) -> None:
     """Write every file whole: each lands under its final name by rename only
     after all of them have been written to temporary names in the same folder.
+    Interrupted (an error, Ctrl-C, SIGTERM), the temporaries are removed; ones
+    a killed run left behind (``.NAME.*.part``) are removed by the next run
+    into the folder.
     """
     out_dir = Path(out_dir)
+    for name in files:
+        if (out_dir / name).is_dir():
+            raise InputError(f"{out_dir / name}: is a folder, not a file the output can replace")
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"{out_dir}: cannot create output folder ({exc.strerror})") from None
+    for name in files:
+        for stale in out_dir.glob(f".{name}.*.part"):
+            stale.unlink(missing_ok=True)
     staged: list[tuple[Path, Path]] = []
     try:
         for name, data in files.items():
             fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".part", dir=out_dir)
+            staged.append((Path(tmp), out_dir / name))
             with os.fdopen(fd, "wb") as fh:
                 fh.write(data)
-            staged.append((Path(tmp), out_dir / name))
-    except OSError as exc:
+    except BaseException as exc:
         for tmp, _ in staged:
             tmp.unlink(missing_ok=True)
-        raise InputError(f"{out_dir}: cannot write outputs ({exc.strerror})") from None
+        if isinstance(exc, OSError):
+            raise InputError(f"{out_dir}: cannot write outputs ({exc.strerror})") from None
+        raise
     for tmp, final in staged:
         os.replace(tmp, final)

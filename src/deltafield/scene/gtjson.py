@@ -17,7 +17,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ..errors import InputError
 from .model import Camera, DirectionalLight, MeshInstance, Scene, SpotLight
-from .reading import intrinsic_matrix, object_transform, read_mesh, read_scene_text, rigid_pose, shape_mesh, unit_vector
+from .reading import (intrinsic_matrix, object_transform, placed_mesh, read_mesh, read_scene_text, rigid_pose,
+                      shape_mesh, unit_vector)
 from .schema import RGB, CameraSpec, DirectionalSpec, Intrinsics, Matrix4, ObjectSpec, Vec3
 
 # A camera pose must be a rigid motion; JSON files carry ~16 digits, so anything
@@ -178,6 +179,7 @@ def _object(obj: _ObjectJSON, path: Path, field: str) -> MeshInstance:
         if obj.size is None or len(obj.size) != want:
             raise InputError(f"{path}: {field}.size: a {obj.type} needs {want} sizes in metres")
         vertices, faces = shape_mesh(obj.type, obj.size)
+    placed_mesh(name, vertices, faces, o2w, f"{path}: {field}")
 
     return MeshInstance(
         name=name,

@@ -21,7 +21,8 @@ from ..imageio import read_image_linear, srgb_to_linear
 from ..methods.registry import methods_using, unused_settings
 from .gtjson import load_gt_scene
 from .model import Camera, DirectionalLight, MeshInstance, Scene, Settings, SpotLight, VolumeBounds
-from .reading import intrinsic_matrix, object_transform, read_mesh, read_scene_text, rigid_pose, shape_mesh, unit_vector
+from .reading import (intrinsic_matrix, object_transform, placed_mesh, read_mesh, read_scene_text, rigid_pose,
+                      shape_mesh, unit_vector)
 from .schema import ObjectSpec, SceneSpec
 
 # A hand-written camera pose carries a few digits: its rotation may be this far from orthonormal.
@@ -197,6 +198,7 @@ def _object(o: ObjectSpec, resolve, field: str, source: str) -> MeshInstance:
         else:
             uv = texture = None
     m = object_transform(o.object_to_world, f"{source}: {field}.object_to_world")
+    placed_mesh(o.name or field, verts, faces, m, f"{source}: {field}")
     return MeshInstance(o.name or field, verts, faces, m, albedo, uv, texture)
 
 

@@ -101,3 +101,25 @@ def read_mesh(mesh_path: Path, where: str):
     if not np.all(np.isfinite(vertices)):
         raise InputError(f"{where}: {mesh_path} has NaN or Inf vertices")
     return mesh, vertices, np.asarray(mesh.faces, dtype=np.int64)
+
+
+# float32 on the GPU: world coordinates beyond this lose every digit that
+# tells a triangle's corners apart (and overflow at 3.4e38).
+MAX_COORDINATE_M = 1e18
+
+
+def placed_mesh(name: str, vertices_obj, faces, object_to_world, where: str) -> None:
+    """Check that a mesh, placed in the world, is something the renderer can
+    draw: finite in float32 and with some triangle of non-zero area there."""
+    v = np.asarray(vertices_obj, dtype=np.float64)
+    m = np.asarray(object_to_world, dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        world = v @ m[:3, :3].T + m[:3, 3]
+        if not np.all(np.isfinite(world)) or np.abs(world).max(initial=0.0) > MAX_COORDINATE_M:
+            raise InputError(f"{where}: mesh '{name}' reaches beyond {MAX_COORDINATE_M:g} m in the world, "
+                             "more than float32 can place")
+        tri = world.astype(np.float32).astype(np.float64)[np.asarray(faces, dtype=np.int64)]
+        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    if not np.any(area > 0.0):
+        raise InputError(f"{where}: mesh '{name}' has no area (every triangle is degenerate: collinear or "
+                         "coincident corners, or too small for float32)")

@@ -1,0 +1,87 @@
+"""Nothing silent, nothing lost: degenerate or float32-overflowing geometry is a
+one-line error naming the mesh; Ctrl-C and SIGTERM exit 130 with one line and
+leave no temporaries; a killed run's temporaries go on the next run; an output
+path that is a folder is an error, not a traceback."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from deltafield.errors import InputError
+from deltafield.imageio import write_files_atomically
+from test_bad_input import base, run_bad
+from helpers import write_toml
+
+
+def _with_synthetic(tmp_path, obj: dict):
+    doc = base()
+    doc["synthetic"] = [obj]
+    return write_toml(tmp_path, doc)
+
+
+@pytest.mark.parametrize("obj,what", [
+    ({"name": "speck", "shape": "quad", "size": [1e-300, 1e-300]}, "has no area"),
+    ({"name": "far", "shape": "sphere", "size": [0.1],
+      "object_to_world": [[1e20, 0, 0, 0], [0, 1e20, 0, 0], [0, 0, 1e20, 0], [0, 0, 0, 1]]}, "float32"),
+])
+def test_geometry_the_gpu_cannot_hold_is_named(cli, tmp_path, obj, what):
+    line = run_bad(cli, tmp_path, _with_synthetic(tmp_path, obj))
+    assert f"synthetic[0]: mesh '{obj['name']}'" in line and what in line
+
+
+def test_a_collinear_mesh_file_has_no_area(cli, tmp_path):
+    (tmp_path / "line.obj").write_text("v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n")
+    line = run_bad(cli, tmp_path, _with_synthetic(tmp_path, {"name": "line", "mesh": "line.obj"}))
+    assert "mesh 'line' has no area" in line
+
+
+def test_interrupted_writes_leave_no_temporaries(tmp_path, monkeypatch):
+    written = []
+    real_fdopen = os.fdopen
+
+    def fdopen(fd, mode):
+        written.append(fd)
+        if len(written) == 2:
+            os.close(fd)
+            raise KeyboardInterrupt
+        return real_fdopen(fd, mode)
+
+    monkeypatch.setattr(os, "fdopen", fdopen)
+    with pytest.raises(KeyboardInterrupt):
+        write_files_atomically(tmp_path, {"a.txt": b"a", "b.txt": b"b"})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_killed_runs_temporaries_are_removed_by_the_next(tmp_path):
+    (tmp_path / ".a.txt.k3j2.part").write_bytes(b"half")
+    (tmp_path / ".other.part").write_bytes(b"not ours")
+    write_files_atomically(tmp_path, {"a.txt": b"whole"})
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".other.part", "a.txt"]
+    assert (tmp_path / "a.txt").read_bytes() == b"whole"
+
+
+def test_an_output_that_is_a_folder_is_an_error(tmp_path):
+    (tmp_path / "a.txt").mkdir()
+    with pytest.raises(InputError, match="is a folder"):
+        write_files_atomically(tmp_path, {"a.txt": b"a"})
+    assert [p.name for p in tmp_path.iterdir()] == ["a.txt"]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_a_render_is_one_line_and_exit_130(tmp_path, sig):
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "deltafield.cli", "demo", "--out", str(out),
+                             "--lpv-resolution", "64", "--propagation-steps", "256"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(3.0)  # well into the set-up or the frame (the whole run takes far longer)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["deltafield: interrupted; nothing was written"]
+    assert not out.exists() or not any(out.iterdir())
