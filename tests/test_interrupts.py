@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from deltafield.errors import InputError
@@ -28,11 +29,39 @@ def _with_synthetic(tmp_path, obj: dict):
 @pytest.mark.parametrize("obj,what", [
     ({"name": "speck", "shape": "quad", "size": [1e-300, 1e-300]}, "has no area"),
     ({"name": "far", "shape": "sphere", "size": [0.1],
-      "object_to_world": [[1e20, 0, 0, 0], [0, 1e20, 0, 0], [0, 0, 1e20, 0], [0, 0, 0, 1]]}, "float32"),
+      "object_to_world": [[1e20, 0, 0, 0], [0, 1e20, 0, 0], [0, 0, 1e20, 0], [0, 0, 0, 1]]},
+     "less than or equal to 1000000"),
 ])
 def test_geometry_the_gpu_cannot_hold_is_named(cli, tmp_path, obj, what):
     line = run_bad(cli, tmp_path, _with_synthetic(tmp_path, obj))
-    assert f"synthetic[0]: mesh '{obj['name']}'" in line and what in line
+    assert what in line and "synthetic[0]" in line
+
+
+def test_a_mesh_file_beyond_float32_is_named(cli, tmp_path):
+    (tmp_path / "huge.obj").write_text("v 0 0 0\nv 1e39 0 0\nv 0 1e39 0\nf 1 2 3\n")
+    line = run_bad(cli, tmp_path, _with_synthetic(tmp_path, {"name": "huge", "mesh": "huge.obj"}))
+    assert "mesh 'huge' reaches beyond" in line and "float32" in line
+
+
+@pytest.mark.parametrize("key,value", [("intensity", [1e300, 1e300, 1e300]), ("direction", [1e300, -1e300, 1e300])])
+def test_huge_light_values(cli, tmp_path, key, value):
+    """Beyond the schema's ranges (radiometric 1e9, coordinates 1e6): one line."""
+    doc = base()
+    light = next(lt for lt in doc["lights"] if lt["type"] in ("spot", "directional"))
+    field = key if key in light else {"intensity": "irradiance"}.get(key, key)
+    light[field] = value
+    path = write_toml(tmp_path, doc)
+    bound = "1000000" if key == "direction" else "1000000000"
+    assert f"less than or equal to {bound}" in run_bad(cli, tmp_path, path)
+
+
+def test_a_huge_direction_normalises_without_overflow():
+    from deltafield.scene.reading import unit_vector
+
+    d = unit_vector([1e300, -1e300, 1e300], "direction")
+    assert np.allclose(d, np.array([1.0, -1.0, 1.0]) / np.sqrt(3.0))
+    with pytest.raises(InputError, match="non-zero"):
+        unit_vector([0.0, 1e-320, 0.0], "direction")
 
 
 def test_a_collinear_mesh_file_has_no_area(cli, tmp_path):
@@ -85,3 +114,11 @@ def test_a_signal_during_a_render_is_one_line_and_exit_130(tmp_path, sig):
     assert proc.returncode == 130, err
     assert err.strip().splitlines() == ["deltafield: interrupted; nothing was written"]
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_a_very_long_lens_renders_without_drawing_off_image_dots(cli, tmp_path):
+    doc = base()
+    doc["camera"]["intrinsics"].update(fx=1e6, fy=1e6)
+    run = cli("render", write_toml(tmp_path, doc), "--out", tmp_path / "out")
+    assert run.rc == 0, run.err
+    assert (tmp_path / "out" / "volume.png").stat().st_size > 0

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 from .errors import InputError
 from .evaluation.timing import time_frames
 from .methods import open_renderer
@@ -40,11 +42,21 @@ def render_files(scene: Scene, ctx=None) -> dict[str, bytes]:
     with open_renderer(scene, ctx) as renderer:
         stages = renderer.render_frame()
         images = renderer.images()
+        check_finite(images)
         extra = {"static_ms": {"lpv_mu": round(renderer.static_ms, 4)}}
         if renderer.registration is not None:
             extra["registration"] = renderer.registration
         record = timings_record(renderer.renderer, scene.settings, stages, extra)
         return frame_files(renderer.scene, renderer.grid, images, record)
+
+
+def check_finite(images) -> None:
+    """No NaN or Inf reaches a file: a render that holds one is an error (the
+    schema's ranges are meant to keep every value float32 can carry)."""
+    for name in ("composite", "no_illumination", "delta_only"):
+        if not np.all(np.isfinite(getattr(images, name))):
+            raise InputError(f"the {name} image holds NaN or Inf: a light, exposure or size beyond what float32 "
+                             "carries through the pipeline")
 
 
 def benchmark(scene: Scene, frames: int = 30, warmup: int = 3) -> dict:

@@ -34,8 +34,15 @@ def volume_overlay(scene: Scene, grid, image_linear: np.ndarray, volume_dc: np.n
     if len(pts):
         rvec, _ = cv2.Rodrigues(r)
         uv, _ = cv2.projectPoints(pts.reshape(-1, 1, 3), rvec, t, cam.K, cam.distortion)
+        uv = uv.reshape(-1, 2)
+        h, w = canvas.shape[:2]
+        # Dots far outside the image (a long lens, strong distortion) are not drawn:
+        # cv2 takes int32 pixel coordinates.
+        onscreen = np.all(np.isfinite(uv), axis=1) & (np.abs(uv[:, 0] - w / 2) < 2 * w) & \
+            (np.abs(uv[:, 1] - h / 2) < 2 * h)
+        uv, vals, depth = uv[onscreen], vals[onscreen], depth[onscreen]
         order = np.argsort(-depth)  # far first, near dots on top
-        for (u, v), val in zip(uv.reshape(-1, 2)[order], vals[order]):
+        for (u, v), val in zip(uv[order], vals[order]):
             radius = int(round(1 + 4 * np.sqrt(abs(val) / peak)))
             colour = (0, 200, 0) if val > 0 else (0, 0, 230)
             cv2.circle(canvas, (int(round(u)), int(round(v))), radius, colour, -1, lineType=cv2.LINE_AA)

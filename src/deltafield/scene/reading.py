@@ -54,10 +54,15 @@ def object_transform(rows, where: str) -> np.ndarray:
 
 
 def unit_vector(v, where: str) -> np.ndarray:
-    """``v`` normalised; it must be finite and non-zero."""
+    """``v`` normalised; it must be finite and non-zero. Scaled by its largest
+    component first, so that a huge vector's norm cannot overflow."""
     d = np.asarray(v, dtype=np.float64)
+    peak = float(np.max(np.abs(d))) if d.size else 0.0
+    if not math.isfinite(peak) or peak == 0.0:
+        raise InputError(f"{where}: must be a non-zero vector")
+    d = d / peak
     norm = float(np.linalg.norm(d))
-    if not math.isfinite(norm) or norm < 1e-12:
+    if norm * peak < 1e-12:
         raise InputError(f"{where}: must be a non-zero vector")
     return d / norm
 

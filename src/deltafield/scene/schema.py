@@ -1,6 +1,7 @@
 """The TOML scene file's schema (pydantic, unknown keys rejected).
 
-Documented field by field in docs/scene-format.md. Every number must be finite.
+Documented field by field in docs/scene-format.md. Every number must be finite
+and within what float32 and the pipeline carry (one rule, below).
 """
 
 from __future__ import annotations
@@ -11,9 +12,18 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from .settings import settings_model
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
+# What the GPU's float32 carries, with room for the products the pipeline forms:
+# lengths, coordinates and matrix entries within a million (metres: a float32
+# coordinate there still resolves centimetres); radiometric values within a
+# billion (a million suns) so that flux x area x albedo sums stay far below
+# float32's 3.4e38; lens distortion coefficients within a thousand (a real lens's
+# are of order 1; beyond, the undistortion map leaves the image).
+MAX_COORDINATE = 1e6
+MAX_RADIOMETRIC = 1e9
+MAX_DISTORTION = 1e3
+Finite = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_COORDINATE, le=MAX_COORDINATE)]
 Vec3 = tuple[Finite, Finite, Finite]
-NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+NonNeg = Annotated[float, Field(ge=0.0, le=MAX_RADIOMETRIC, allow_inf_nan=False)]
 RGB = tuple[NonNeg, NonNeg, NonNeg]
 Matrix4 = tuple[tuple[Finite, Finite, Finite, Finite], tuple[Finite, Finite, Finite, Finite],
                 tuple[Finite, Finite, Finite, Finite], tuple[Finite, Finite, Finite, Finite]]
@@ -25,11 +35,12 @@ class Strict(BaseModel):
 
 
 class Intrinsics(Strict):
-    fx: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-    fy: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+    fx: Annotated[float, Field(gt=0.0, le=MAX_COORDINATE, allow_inf_nan=False)]
+    fy: Annotated[float, Field(gt=0.0, le=MAX_COORDINATE, allow_inf_nan=False)]
     cx: Finite
     cy: Finite
-    distortion: list[Finite] = Field(default_factory=list)
+    distortion: list[Annotated[float, Field(allow_inf_nan=False, ge=-MAX_DISTORTION, le=MAX_DISTORTION)]] = \
+        Field(default_factory=list)
 
 
 class CameraSpec(Strict):
@@ -64,7 +75,7 @@ class ObjectSpec(Strict):
     name: str = ""
     mesh: str | None = None  # OBJ/PLY/glTF/GLB path
     shape: Literal["quad", "box", "sphere"] | None = None
-    size: list[Annotated[float, Field(gt=0.0, allow_inf_nan=False)]] | None = None
+    size: list[Annotated[float, Field(gt=0.0, le=MAX_COORDINATE, allow_inf_nan=False)]] | None = None
     object_to_world: Matrix4 = IDENTITY
     # "from_photo" (real objects only): estimated from the background photo under the
     # (registered) lights, one RGB value per mesh (deltafield.capture.registration).

@@ -88,7 +88,7 @@ class Settings:
         "a least-squares sense (needs a background image; reported in `timings.json`)", common=True)
     exposure: float = setting(
         1.0, "the only global knob: multiplies every output radiance (the photo's pixels included)", gt=0.0,
-        valid="> 0, finite", common=True)
+        le=1e9, valid="(0, 1e9]", common=True)
 
     def explicit(self) -> dict:
         """The settings that differ from their defaults."""
