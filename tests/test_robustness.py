@@ -1,5 +1,6 @@
-"""Nothing silent, nothing lost: degenerate or float32-overflowing geometry is a
-one-line error naming the mesh; Ctrl-C and SIGTERM exit 130 with one line and
+"""Nothing silent, nothing lost: numbers beyond float32's reach, degenerate or
+float32-overflowing geometry and broken calibration files are each
+a one-line error naming what is wrong; Ctrl-C and SIGTERM exit 130 with one line and
 leave no temporaries; a killed run's temporaries go on the next run; an output
 path that is a folder is an error, not a traceback."""
 
@@ -122,3 +123,15 @@ def test_a_very_long_lens_renders_without_drawing_off_image_dots(cli, tmp_path):
     run = cli("render", write_toml(tmp_path, doc), "--out", tmp_path / "out")
     assert run.rc == 0, run.err
     assert (tmp_path / "out" / "volume.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("content", ["", "garbage \x01\x02 not yaml", "[1, 2, 3]\n",
+                                     "%YAML:1.0\n---\ncamera_matrix: !!opencv-matrix\n  rows: 1\n"])
+def test_a_broken_calibration_file_is_one_line(tmp_path, content):
+    from deltafield.capture.calibration import read_calibration
+
+    path = tmp_path / "calib.yml"
+    path.write_text(content)
+    with pytest.raises(InputError) as err:
+        read_calibration(path)
+    assert str(err.value).startswith(f"{path}: ") and "\n" not in str(err.value)
