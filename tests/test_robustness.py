@@ -135,3 +135,22 @@ def test_a_broken_calibration_file_is_one_line(tmp_path, content):
     with pytest.raises(InputError) as err:
         read_calibration(path)
     assert str(err.value).startswith(f"{path}: ") and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("value", ["640", True, 64.0])
+def test_a_camera_size_must_be_an_integer(cli, tmp_path, value):
+    doc = base()
+    doc["camera"]["width"] = value
+    line = run_bad(cli, tmp_path, write_toml(tmp_path, doc))
+    assert "camera.width" in line and "integer" in line
+
+
+@pytest.mark.parametrize("key,value,what", [("size_m", "abc", "number"), ("size_m", [0.1], "number"),
+                                            ("size_m", True, "number"), ("size_m", -0.1, "greater than 0"),
+                                            ("image", 5, "string"), ("extra", 1, "unknown key")])
+def test_from_marker_is_checked_by_the_schema(cli, tmp_path, key, value, what):
+    doc = base()
+    doc["camera"].pop("world_to_camera")
+    doc["camera"]["from_marker"] = {"image": "photo.png", "marker": "DICT_4X4_50:7", "size_m": 0.05, key: value}
+    line = run_bad(cli, tmp_path, write_toml(tmp_path, doc))
+    assert f"camera.from_marker.{key}" in line and what in line

@@ -23,7 +23,7 @@ from .gtjson import load_gt_scene
 from .model import Camera, DirectionalLight, MeshInstance, Scene, Settings, SpotLight, VolumeBounds
 from .reading import (intrinsic_matrix, object_transform, placed_mesh, read_mesh, read_scene_text, rigid_pose,
                       shape_mesh, unit_vector)
-from .schema import ObjectSpec, SceneSpec
+from .schema import FromMarkerSpec, ObjectSpec, SceneSpec
 
 # A hand-written camera pose carries a few digits: its rotation may be this far from orthonormal.
 _ROTATION_TOLERANCE = 1e-4
@@ -166,17 +166,11 @@ def _camera(spec: SceneSpec, resolve, source: str) -> Camera:
     return Camera(c.width, c.height, k, dist, pose)
 
 
-def _pose_from_marker(spec: dict, k, dist, resolve, source: str) -> np.ndarray:
-    unknown = set(spec) - {"image", "marker", "size_m"}
-    if unknown:
-        raise InputError(f"{source}: unknown key 'camera.from_marker.{sorted(unknown)[0]}'")
-    for key in ("image", "marker", "size_m"):
-        if key not in spec:
-            raise InputError(f"{source}: missing required key 'camera.from_marker.{key}'")
-    marker = spec["marker"]
-    if isinstance(marker, str) and not marker.upper().startswith("DICT_"):
+def _pose_from_marker(spec: FromMarkerSpec, k, dist, resolve, source: str) -> np.ndarray:
+    marker = spec.marker
+    if not marker.upper().startswith("DICT_"):
         marker = str(resolve(marker))
-    result = pose_from_marker(resolve(spec["image"]), (k, dist), marker, float(spec["size_m"]))
+    result = pose_from_marker(resolve(spec.image), (k, dist), marker, spec.size_m)
     return np.asarray(result.world_to_camera, dtype=np.float64)
 
 

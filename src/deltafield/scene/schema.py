@@ -43,13 +43,21 @@ class Intrinsics(Strict):
         Field(default_factory=list)
 
 
+class FromMarkerSpec(Strict):
+    """The camera pose from a square marker in a photo (docs/marker.md)."""
+
+    image: str
+    marker: str  # "DICT_<name>:<id>" or a pattern marker file
+    size_m: Annotated[float, Field(gt=0.0, le=MAX_COORDINATE, strict=True, allow_inf_nan=False)]
+
+
 class CameraSpec(Strict):
-    width: Annotated[int, Field(ge=1, le=16384)]
-    height: Annotated[int, Field(ge=1, le=16384)]
+    width: Annotated[int, Field(ge=1, le=16384, strict=True)]
+    height: Annotated[int, Field(ge=1, le=16384, strict=True)]
     intrinsics: Intrinsics | None = None
     calibration: str | None = None  # OpenCV FileStorage file (XML/YAML)
     world_to_camera: Matrix4 | None = None
-    from_marker: dict | None = None  # see docs/marker.md (image, marker, size_m)
+    from_marker: FromMarkerSpec | None = None
 
     @model_validator(mode="after")
     def _one_source(self):
