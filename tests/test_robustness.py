@@ -154,3 +154,19 @@ def test_from_marker_is_checked_by_the_schema(cli, tmp_path, key, value, what):
     doc["camera"]["from_marker"] = {"image": "photo.png", "marker": "DICT_4X4_50:7", "size_m": 0.05, key: value}
     line = run_bad(cli, tmp_path, write_toml(tmp_path, doc))
     assert f"camera.from_marker.{key}" in line and what in line
+
+
+def test_outputs_get_the_umasks_mode(tmp_path):
+    previous = os.umask(0o022)
+    try:
+        write_files_atomically(tmp_path, {"a.txt": b"a"})
+    finally:
+        os.umask(previous)
+    assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o644
+
+
+def test_a_deeply_nested_file_is_one_line(cli, tmp_path):
+    path = tmp_path / "deep.toml"
+    path.write_text("a = " + "[" * 20000 + "]" * 20000 + "\n")
+    line = run_bad(cli, tmp_path, path)
+    assert str(path) in line

@@ -115,6 +115,12 @@ def encode_exr(img: np.ndarray) -> bytes:
             return fh.read()
 
 
+def _umask() -> int:
+    current = os.umask(0)
+    os.umask(current)
+    return current
+
+
 def write_files_atomically(out_dir: str | Path, files: dict[str, bytes]) -> None:
     """Write every file whole: each lands under its final name by rename only
     after all of them have been written to temporary names in the same folder.
@@ -134,10 +140,12 @@ def write_files_atomically(out_dir: str | Path, files: dict[str, bytes]) -> None
         for stale in out_dir.glob(f".{name}.*.part"):
             stale.unlink(missing_ok=True)
     staged: list[tuple[Path, Path]] = []
+    mode = 0o666 & ~_umask()  # mkstemp makes 0600; outputs get what the user's umask gives
     try:
         for name, data in files.items():
             fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".part", dir=out_dir)
             staged.append((Path(tmp), out_dir / name))
+            os.fchmod(fd, mode)
             with os.fdopen(fd, "wb") as fh:
                 fh.write(data)
     except BaseException as exc:

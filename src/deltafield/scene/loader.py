@@ -44,6 +44,8 @@ def load_scene(path: str | Path, background: Literal["mu"] | None = "mu") -> Sce
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{path}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise InputError(f"{path}: not a scene: nested too deeply to read") from None
     try:
         spec = SceneSpec.model_validate(raw)
     except ValidationError as exc:
