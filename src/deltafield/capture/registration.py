@@ -274,7 +274,7 @@ def register_renderer(renderer, light_registration: str = "off", albedo_from_pho
     usable there); "all" on every real pixel.
 
     The lights and albedos are changed through the renderer's interface
-    (``set_real_albedos``, ``set_lights``), which rebuilds what depends on them.
+    (``change_real_scene``), which rebuilds what depends on them once.
     Returns a report (JSON-ready).
     """
     if light_registration not in MODES:
@@ -328,7 +328,8 @@ def register_renderer(renderer, light_registration: str = "off", albedo_from_pho
             albedos[i] = estimate.per_mesh[i + 1]
             report["albedo"][name] = {"albedo": [round(float(c), 6) for c in albedos[i]],
                                       "pixels": estimate.pixels[i + 1], "clamped": estimate.clamped[i + 1]}
-        renderer.set_real_albedos(albedos)
-    if light_registration != "off":
-        renderer.set_lights(scale_lights(scene.lights, rgb_scale))
+    else:
+        albedos = None
+    lights = scale_lights(scene.lights, rgb_scale) if light_registration != "off" else None
+    renderer.change_real_scene(lights=lights, albedos=albedos)
     return report

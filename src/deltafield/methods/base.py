@@ -7,7 +7,8 @@ lights registered to the photo where the scene asks), then renders frames:
 * :meth:`Renderer.render_frame` -- one composite; GPU milliseconds per stage;
 * :meth:`Renderer.images` -- the frame's images (composite and Figure 1's panels);
 * :meth:`Renderer.set_lights`, :meth:`Renderer.set_synthetic`,
-  :meth:`Renderer.set_real_albedos` -- what callers change between frames;
+  :meth:`Renderer.set_real_albedos` (both at once: :meth:`change_real_scene`)
+  -- what callers change between frames;
 * :meth:`Renderer.read` -- an intermediate image by name (:meth:`readable`);
 * :meth:`Renderer.release` (or ``with``) -- frees its GL objects.
 
@@ -336,15 +337,10 @@ class Renderer:
         return readers[name]()
 
     # -- changes between frames -------------------------------------------------
-    @in_context
     def set_lights(self, lights) -> None:
         """New lights: their views, the static part rebuilt, the photo
         re-rendered where it is a render of the real scene."""
-        self.scene.lights = list(lights)
-        self.views = self._views()
-        self.static_ms = self._rebuild_static()
-        if self.scene.render_background:
-            self._set_background(self.render_real_scene())
+        self.change_real_scene(lights=lights)
 
     @in_context
     def set_synthetic(self, synthetic) -> None:
@@ -358,14 +354,25 @@ class Renderer:
         if self.scene.render_background:
             self._set_background(self.render_real_scene())
 
-    @in_context
     def set_real_albedos(self, albedos: dict[int, np.ndarray]) -> None:
         """New albedos of real meshes ({index into scene.real: RGB}); the static part rebuilt."""
-        self.scene.real = [dataclasses.replace(m, albedo_rgb=np.asarray(albedos[i], dtype=np.float64))
-                           if i in albedos else m for i, m in enumerate(self.scene.real)]
-        for i, albedo in albedos.items():
-            self.real[i].albedo_rgb = np.asarray(albedo, dtype=np.float64)
+        self.change_real_scene(albedos=albedos)
+
+    @in_context
+    def change_real_scene(self, lights=None, albedos: dict[int, np.ndarray] | None = None) -> None:
+        """New lights and/or real albedos, then what depends on them rebuilt
+        once: the static part, and the photo where it is a render of the real scene."""
+        if lights is not None:
+            self.scene.lights = list(lights)
+            self.views = self._views()
+        if albedos:
+            self.scene.real = [dataclasses.replace(m, albedo_rgb=np.asarray(albedos[i], dtype=np.float64))
+                               if i in albedos else m for i, m in enumerate(self.scene.real)]
+            for i, albedo in albedos.items():
+                self.real[i].albedo_rgb = np.asarray(albedo, dtype=np.float64)
         self.static_ms = self._rebuild_static()
+        if self.scene.render_background:
+            self._set_background(self.render_real_scene())
 
     # -- release --------------------------------------------------------------
     def release(self) -> None:

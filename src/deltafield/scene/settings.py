@@ -90,11 +90,6 @@ class Settings:
         1.0, "the only global knob: multiplies every output radiance (the photo's pixels included)", gt=0.0,
         le=1e9, valid="(0, 1e9]", common=True)
 
-    def explicit(self) -> dict:
-        """The settings that differ from their defaults."""
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                if getattr(self, f.name) != f.default}
-
 
 def declarations() -> list[tuple[dataclasses.Field, dict, type]]:
     """(field, metadata, Python type) of every setting, in declaration order."""

@@ -11,6 +11,7 @@ neighbours by how alike their surfaces are."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
@@ -34,6 +35,16 @@ class GatherTargets:
         for obj in (self.into_direct, self.alone, self.gather, self.low_fbo, self.low):
             if obj is not None:
                 obj.release()
+
+
+@cache
+def _cone_table(cone_count: int) -> tuple[bytes, float]:
+    """The u_cones array (direction, weight; MAX_CONES vec4) and each cone's solid angle."""
+    dirs, weights, omega = cone_set(cone_count)
+    cones = np.zeros((MAX_CONES, 4), dtype=np.float32)
+    cones[:cone_count, :3] = dirs
+    cones[:cone_count, 3] = weights
+    return cones.tobytes(), float(omega)
 
 
 class ConeGatherPass(RenderPass):
@@ -88,13 +99,10 @@ class ConeGatherPass(RenderPass):
     @staticmethod
     def _cone_uniforms(prog, grid, cone_count: int, start_cells: float) -> None:
         grid.set_uniforms(prog)
-        dirs, weights, omega = cone_set(cone_count)
-        cones = np.zeros((MAX_CONES, 4), dtype=np.float32)
-        cones[:cone_count, :3] = dirs
-        cones[:cone_count, 3] = weights
-        prog["u_cones"].write(cones.tobytes())
+        table, omega = _cone_table(cone_count)
+        prog["u_cones"].write(table)
         prog["u_cone_count"].value = cone_count
-        prog["u_cone_solid_angle"].value = float(omega)
+        prog["u_cone_solid_angle"].value = omega
         prog["u_start_cells"].value = float(start_cells)
 
     def _draw(self, fbo, size, vao, blend: bool) -> None:
