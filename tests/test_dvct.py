@@ -123,7 +123,16 @@ def test_o_does_not_block_its_own_light():
     assert as_delta[0] < 0.8 * free[0]  # measured 0.69: the wall dims the light emitted in its cells
 
 
-def _gpu_volumes(ctx, vol):
+def _environment_texture(ctx, image):
+    import moderngl
+
+    tex = ctx.texture((image.shape[1], image.shape[0]), 3, image.astype("f4").tobytes(), dtype="f4")
+    tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+    tex.repeat_x, tex.repeat_y = True, False
+    return tex
+
+
+def _gpu_volumes(ctx, vol, environment=None):
     n = vol["sigma_real"][0].shape[0]
     down = DownsamplePass(ctx)
     sigma = {}
@@ -137,11 +146,13 @@ def _gpu_volumes(ctx, vol):
         PublishPass(ctx).run(unpropagated=None, volumes=emission[name])
         for tex in emission[name].textures[0]:
             down.run(texture=tex)
+    sky = np.zeros((1, 1, 3)) if environment is None else environment
     return ConeVolumes(sigma["sigma_real"], sigma["sigma_object"], emission["emission_real"],
-                       emission["emission_delta"], emission["emission_object"])
+                       emission["emission_delta"], emission["emission_object"], _environment_texture(ctx, sky))
 
 
-def test_cone_gather_matches_the_oracle(ctx):
+@pytest.mark.parametrize("object_opacity", ["extinction", "coverage"])
+def test_cone_gather_matches_the_oracle(ctx, object_opacity):
     rng = np.random.default_rng(5)
     n = RES
     sparse = rng.uniform(size=(n, n, n)) < 0.3
@@ -149,8 +160,12 @@ def test_cone_gather_matches_the_oracle(ctx):
                          emission_delta=rng.normal(0, 0.3, (n, n, n, 3, 4)) * sparse[..., None, None],
                          emission_object=rng.uniform(0, 1, (n, n, n, 3, 4)) * ~sparse[..., None, None],
                          sigma_real=rng.uniform(0, 6, (n, n, n)) * (rng.uniform(size=(n, n, n)) < 0.2),
-                         sigma_object=rng.uniform(0, 6, (n, n, n)) * (rng.uniform(size=(n, n, n)) < 0.2))
-    volumes = _gpu_volumes(ctx, vol)
+                         sigma_object=rng.uniform(0, 6 if object_opacity == "extinction" else 0.99, (n, n, n))
+                         * (rng.uniform(size=(n, n, n)) < 0.2))
+    # A small sky with a bright patch: the cones end on it.
+    sky = rng.uniform(0.0, 0.3, (4, 8, 3))
+    sky[1, 2] = (4.0, 3.0, 2.0)
+    volumes = _gpu_volumes(ctx, vol, sky)
     # A 4 x 2 G-buffer of receivers: random points and normals, the last row on O.
     size = (4, 2)
     points = ORIGIN + rng.uniform(1.5, n - 1.5, (2, 4, 3)) * CELL
@@ -170,13 +185,15 @@ def test_cone_gather_matches_the_oracle(ctx):
     grid = LPVGrid(ORIGIN, CELL, n)
     for count in (9, 64):
         targets.into_direct.clear(0.0, 0.0, 0.0, 0.0)
-        gather.run(gbuffer=gbuffer, grid=grid, volumes=volumes, targets=targets, cone_count=count, start_cells=1.0)
+        gather.run(gbuffer=gbuffer, grid=grid, volumes=volumes, targets=targets, cone_count=count, start_cells=1.0,
+                   object_opacity=object_opacity)
         got = np.frombuffer(targets.gather.read(), np.float32).reshape(2, 4, 4)[..., :3]
         want = np.zeros((2, 4, 3))
         for j in range(2):
             for i in range(4):
                 e_rho, e_mu = cones.gather(points[j, i], normals[j, i], count, vol, ORIGIN, CELL, 1.0,
-                                           receiver_is_object=bool(is_object[j, i, 0]))
+                                           receiver_is_object=bool(is_object[j, i, 0]),
+                                           object_opacity=object_opacity, environment=sky)
                 want[j, i] = e_rho if is_object[j, i, 0] else e_rho - e_mu
         assert np.abs(want).max() > 0
         assert np.abs(got - want).max() < 1e-4 * np.abs(want).max()

@@ -77,12 +77,6 @@ def test_reference_rejects_missing_and_unknown_scene_files(tmp_path):
         run_command("reference", tmp_path / "scene.obj", "--spp", "4", "--out", tmp_path / "o")
 
 
-def test_reference_rejects_environment_light(tmp_path):
-    path = write_json_scene(tmp_path, lights=[{"type": "environment", "file": "probe.hdr", "scale": 3.0}])
-    with pytest.raises(InputError, match="environment lights are not supported"):
-        run_command("reference", path, "--spp", "4", "--background-from-mu", "--out", tmp_path / "o")
-
-
 def test_missing_mitsuba_is_an_input_error(monkeypatch):
     from deltafield.reference import render
 

@@ -90,7 +90,7 @@ def test_box_and_relative_mesh_paths(tmp_path):
 @pytest.mark.parametrize(
     "overrides, message",
     [
-        ({"lights": [{"type": "environment", "file": "probe.hdr"}]}, "environment lights are not supported"),
+        ({"lights": [{"type": "environment", "file": "probe.hdr"}]}, "lights[0].file: "),
         ({"lights": [{"type": "area", "position": [0, 1, 0]}]}, "lights[0].type: unknown light type"),
         ({"lights": [{"type": "spot", "position": [0, 1, 0], "direction": [0, -1, 0], "intensity": [1, 1, 1],
                       "cutoff_angle_deg": 20.0, "falloff_start_deg": 30.0}]}, "falloff_start_deg"),

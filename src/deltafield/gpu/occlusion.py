@@ -54,3 +54,31 @@ def _subtriangle_centroids(k: int) -> tuple[np.ndarray, np.ndarray]:
     u = np.concatenate([(i[up] + 1 / 3) / k, (i[down] + 2 / 3) / k])
     v = np.concatenate([(j[up] + 1 / 3) / k, (j[down] + 2 / 3) / k])
     return u, v
+
+
+def fill_enclosed(alpha: np.ndarray, threshold: float = 1e-3) -> np.ndarray:
+    """``alpha`` with the cells a closed surface encloses made opaque: the cells
+    no path of empty cells (6-neighbour steps) joins to the grid's faces.
+    A cone read at a coarse level averages the cells in its footprint: without
+    the inside, a solid object's coarse cells would be mostly empty and let
+    light through it; a surface with a hole (an open mesh) encloses nothing."""
+    empty = alpha <= threshold
+    outside = np.zeros_like(empty)
+    for face in (np.s_[0], np.s_[-1]):
+        for axis in range(3):
+            index = [slice(None)] * 3
+            index[axis] = face
+            outside[tuple(index)] = empty[tuple(index)]
+    while True:
+        grown = outside.copy()
+        grown[1:] |= outside[:-1]
+        grown[:-1] |= outside[1:]
+        grown[:, 1:] |= outside[:, :-1]
+        grown[:, :-1] |= outside[:, 1:]
+        grown[:, :, 1:] |= outside[:, :, :-1]
+        grown[:, :, :-1] |= outside[:, :, 1:]
+        grown &= empty
+        if np.array_equal(grown, outside):
+            break
+        outside = grown
+    return np.where(empty & ~outside, np.float32(1.0), alpha).astype(alpha.dtype)

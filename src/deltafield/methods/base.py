@@ -79,6 +79,9 @@ class Renderer:
 
     method: ClassVar[str]  # set by @register
     composite_variant: ClassVar[CompositeVariant]
+    # False: an environment light becomes settings.environment_lights directional
+    # lights (median cut) at set-up; True: the method reads scene.environment itself.
+    reads_environment: ClassVar[bool] = False
 
     def __init__(self, scene: Scene, ctx=None):
         self._owns_context = ctx is None
@@ -91,6 +94,10 @@ class Renderer:
         self.composite_pass = CompositePass.shared(self.ctx)
         # The renderer's own copy: moving lights or O never changes the caller's scene.
         self.scene = copy.copy(scene)
+        if scene.environment is not None and not self.reads_environment:
+            self.scene.lights = list(scene.lights) + scene.environment.point_lights(
+                scene.settings.environment_lights)
+            self.scene.environment = None
         self.detail: dict = {}  # per-frame figures beyond the stages (a method's own)
         self._set_up()
         self.registration = self._prepare_photo()

@@ -203,7 +203,7 @@ def rsm_pools(rsm_rho, rsm_mu, light, view, want_object_pool: bool) -> tuple[Tex
     return delta, obj
 
 
-@register("dir", settings=("dir_vpls",),
+@register("dir", settings=("dir_vpls", "environment_lights"),
           help="differential instant radiosity (Knecht et al. 2010): dr's shadows plus dir_vpls VPLs "
                "sampled from the RSMs, gathered per pixel without VPL visibility")
 class DIRRenderer(DRRenderer):

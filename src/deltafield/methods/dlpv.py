@@ -31,7 +31,7 @@ from .injection import RSMInjection
 from .registry import register
 
 VOLUME_SETTINGS = ("propagation_steps", "vpl_offset_cells", "lookup_offset_cells",
-                   "object_occlusion", "blocked_bounce")
+                   "object_occlusion", "blocked_bounce", "environment_lights")
 
 
 def propagate_delta(combine: CombinePass, propagate: PropagatePass, delta: SHVolumes, steps: int, opacity,

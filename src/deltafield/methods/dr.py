@@ -14,7 +14,7 @@ from .base import Renderer
 from .registry import register
 
 
-@register("dr", help="differential rendering: the direct delta from shadow maps only (shadows, no bounce)")
+@register("dr", settings=("environment_lights",), help="differential rendering: the direct delta from shadow maps only (shadows, no bounce)")
 class DRRenderer(Renderer):
     composite_variant = CompositeVariant(receiver_volume=False, shadow_mapped_delta=True, object_volume_light=False)
 

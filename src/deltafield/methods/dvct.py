@@ -29,12 +29,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from ..gpu.lpv import SHVolumes
-from ..gpu.occlusion import object_opacity
+from ..gpu.occlusion import fill_enclosed, object_opacity
 from ..gpu.passes.cone_gather import ConeGatherPass
 from ..gpu.passes.downsample import DownsamplePass, mip_texture
 from ..gpu.passes.publish import PublishPass
-from ..oracle.cones import extinction
+from ..oracle.cones import OBJECT_CELL_OPTICAL_DEPTH, coverage, extinction
+from ..scene.environment import cone_half_angle_rad
 from .base import read_rgb
 from .dr import DRRenderer
 from .injection import RSMInjection
@@ -45,41 +47,73 @@ from .registry import register
 class ConeVolumes:
     """What the cones read: extinction (1/m) of the real scene and of O, and the
     emission (SH intensity per cell) of the real scene, of the delta on the
-    real surfaces and of O's own surface, each a 3D texture with its mip chain."""
+    real surfaces and of O's own surface, each a 3D texture with its mip chain;
+    and the environment's radiance prefiltered to the cones' aperture (a 2D
+    world lat-long texture, black without an environment light)."""
 
     sigma_real: object
     sigma_object: object
     real: SHVolumes
     delta: SHVolumes
     object: SHVolumes
+    environment: object
 
     def release(self) -> None:
-        for obj in (self.sigma_real, self.sigma_object, self.real, self.delta, self.object):
+        for obj in (self.sigma_real, self.sigma_object, self.real, self.delta, self.object, self.environment):
             obj.release()
 
 
-@register("dvct", settings=("vpl_offset_cells", "dvct_cones", "dvct_start_cells", "dvct_gather_scale"),
+def environment_texture(ctx, environment, cone_count: int):
+    """The environment as the cones see it (black, 1 texel, without one)."""
+    import moderngl
+
+    if environment is None:
+        texture = ctx.texture((1, 1), 3, np.zeros(3, np.float32).tobytes(), dtype="f4")
+    else:
+        radiance = environment.prefiltered_latlong(cone_half_angle_rad(cone_count)).astype(np.float32)
+        texture = ctx.texture((radiance.shape[1], radiance.shape[0]), 3, np.ascontiguousarray(radiance).tobytes(),
+                              dtype="f4")
+    texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
+    texture.repeat_x, texture.repeat_y = True, False
+    texture.label = "dvct.environment"
+    return texture
+
+
+@register("dvct", settings=("vpl_offset_cells", "dvct_cones", "dvct_start_cells", "dvct_gather_scale",
+                            "dvct_object_opacity"),
           help="delta voxel cone tracing: dr's shadows plus the indirect delta (O's bounce, the bounce it "
                "removes and the bounce it blocks) gathered by cones through the real scene's and the delta's "
                "volumes")
 class DVCTRenderer(RSMInjection, DRRenderer):
     split_object_vpls = True
+    reads_environment = True
 
     def set_up_method(self) -> None:
         ctx, s, grid = self.ctx, self.scene.settings, self.grid
+        if self.scene.environment is not None and self.scene.render_background:
+            # Its photo would miss the environment's direct light (the cones give dvct only the delta).
+            raise InputError(f"{self.scene.source}: background.render_real_scene: dvct cannot yet render the "
+                             "photo of a scene lit by an environment light; give a background image, or use a "
+                             "method that median-cuts it into point lights")
         self.set_up_injection("dvct")
         self.publish_pass = PublishPass.shared(ctx)
         self.downsample_pass = DownsamplePass.shared(ctx)
         self.gather_pass = ConeGatherPass.shared(ctx)
         n = grid.resolution
-        sigma = {name: extinction(object_opacity(grid, meshes), grid.cell_size_m).astype(np.float32)
-                 for name, meshes in (("real", self.scene.real), ("object", self.synthetic_inside))}
+        # Extinction (1/m) of the real scene; O's cells, filled inside, as extinction
+        # or as coverage (dvct_object_opacity; cones.glsl reads it accordingly).
+        opacity_object = fill_enclosed(object_opacity(grid, self.synthetic_inside))
+        sigma = {"real": extinction(object_opacity(grid, self.scene.real), grid.cell_size_m).astype(np.float32),
+                 "object": (extinction(opacity_object, grid.cell_size_m, OBJECT_CELL_OPTICAL_DEPTH)
+                            if s.dvct_object_opacity == "extinction"
+                            else coverage(opacity_object)).astype(np.float32)}
         self.volumes = ConeVolumes(
             mip_texture(ctx, n, 1, "dvct.sigma_real", np.ascontiguousarray(sigma["real"]).tobytes()),
             mip_texture(ctx, n, 1, "dvct.sigma_object", np.ascontiguousarray(sigma["object"]).tobytes()),
             SHVolumes(ctx, n, 1, "dvct.real", mipmapped=True),
             SHVolumes(ctx, n, 1, "dvct.delta", mipmapped=True),
-            SHVolumes(ctx, n, 1, "dvct.object", mipmapped=True))
+            SHVolumes(ctx, n, 1, "dvct.object", mipmapped=True),
+            environment_texture(ctx, self.scene.environment, s.dvct_cones))
         for texture in (self.volumes.sigma_real, self.volumes.sigma_object):
             self.downsample_pass.run(texture=texture)
         self.gather_targets = self.gather_pass.make_targets(self.gbuffer.size, self.direct_tex,
@@ -112,7 +146,8 @@ class DVCTRenderer(RSMInjection, DRRenderer):
     def gather(self, gbuffer) -> None:
         s = self.scene.settings
         self.gather_pass.run(gbuffer=gbuffer, grid=self.grid, volumes=self.volumes, targets=self.gather_targets,
-                             cone_count=s.dvct_cones, start_cells=s.dvct_start_cells)
+                             cone_count=s.dvct_cones, start_cells=s.dvct_start_cells,
+                             object_opacity=s.dvct_object_opacity)
 
     def relight_real_scene(self, gbuffer_mu) -> None:
         super().relight_real_scene(gbuffer_mu)

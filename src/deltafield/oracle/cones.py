@@ -44,6 +44,14 @@ from . import sh
 T_MIN = 0.01
 # A cell fully covered (alpha 1) would have infinite extinction: cap the optical depth of one cell.
 MAX_CELL_OPTICAL_DEPTH = 8.0
+# O's cells (filled inside) read as extinction: a cone whose footprint O only partly
+# covers averages O's extinction over it, so an opaque cell's full depth would
+# close the whole footprint and fatten O's shadow by half a footprint. Measured on
+# an opaque disc above a receiver under a uniform sky (tests/test_dvct.py), the
+# blocked irradiance against pi L sin^2(a): depth 8 gives 1.3-2.2x, 3 gives
+# 1.07-1.38x, 2 gives 1.02-1.29x, 1.5 gives 0.91-1.22x; a solid O crosses several
+# cells, so 2 still leaves under 2 % through 2 cells.
+OBJECT_CELL_OPTICAL_DEPTH = 2.0
 CONE_COUNTS = (6, 9, 16, 32, 64)
 
 
@@ -64,10 +72,35 @@ def cone_set(count: int) -> tuple[np.ndarray, np.ndarray, float]:
     return dirs, weights, 2.0 * np.pi / count
 
 
-def extinction(alpha: np.ndarray, cell_size_m: float) -> np.ndarray:
-    """sigma (1/m) of cells of opacity ``alpha``."""
-    depth = -np.log(np.maximum(1.0 - np.asarray(alpha, dtype=np.float64), np.exp(-MAX_CELL_OPTICAL_DEPTH)))
+def extinction(alpha: np.ndarray, cell_size_m: float, max_depth: float = MAX_CELL_OPTICAL_DEPTH) -> np.ndarray:
+    """sigma (1/m) of cells of opacity ``alpha``, one cell's optical depth at most ``max_depth``."""
+    depth = -np.log(np.maximum(1.0 - np.asarray(alpha, dtype=np.float64), np.exp(-max_depth)))
     return depth / cell_size_m
+
+
+def coverage(alpha: np.ndarray) -> np.ndarray:
+    """O's cells read by coverage (``dvct_object_opacity = "coverage"``): the
+    share of a footprint O closes, capped as the extinction's optical depth is;
+    a cone step at any level lets 1 - coverage (the level's mean) through."""
+    return np.minimum(np.asarray(alpha, dtype=np.float64), 1.0 - np.exp(-MAX_CELL_OPTICAL_DEPTH))
+
+
+def environment_lookup(texture: np.ndarray | None, d: np.ndarray) -> np.ndarray:
+    """GL's bilinear lookup of the prefiltered environment (scene/environment.py's
+    world lat-long grid; columns repeat, rows clamp) along the unit direction d."""
+    if texture is None:
+        return np.zeros(3)
+    h, w = texture.shape[:2]
+    phi = np.mod(np.arctan2(d[0], -d[2]), 2.0 * np.pi)
+    theta = np.arccos(np.clip(d[1], -1.0, 1.0))
+    x = phi / (2.0 * np.pi) * w - 0.5
+    y = np.clip(theta / np.pi * h - 0.5, 0.0, h - 1)
+    x0, y0 = int(np.floor(x)), int(np.floor(y))
+    fx, fy = x - x0, y - y0
+    c0, c1 = x0 % w, (x0 + 1) % w
+    r0, r1 = min(max(y0, 0), h - 1), min(y0 + 1, h - 1)
+    return ((1 - fy) * ((1 - fx) * texture[r0, c0] + fx * texture[r0, c1])
+            + fy * ((1 - fx) * texture[r1, c0] + fx * texture[r1, c1]))
 
 
 def mip_chain(volume: np.ndarray) -> list[np.ndarray]:
@@ -117,7 +150,8 @@ def _trilinear(v: np.ndarray, cell_coord: np.ndarray, n0: int) -> np.ndarray:
 
 
 def trace_pair(origin_world, direction, omega: float, volumes: dict, origin_grid, cell_size_m: float,
-               start_cells: float, receiver_is_object: bool = False) -> tuple[np.ndarray, np.ndarray]:
+               start_cells: float, receiver_is_object: bool = False, object_opacity: str = "extinction",
+               environment: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """RGB radiance arriving at ``origin_world`` along the cone ``direction``
     in rho and in mu, marched together (``volumes``: mip chains of
     "sigma_real", "sigma_object", "emission_real", "emission_delta" (the
@@ -159,10 +193,14 @@ def trace_pair(origin_world, direction, omega: float, volumes: dict, origin_grid
             # (mu's transmittance is the real scene's alone).
             radiance["rho"] = radiance["rho"] + transmittance["mu"] * lobe_intensity(own, toward) / s ** 3 * dt
             radiance["mu"] = radiance["mu"] + transmittance["mu"] * lobe_intensity(real, toward) / s ** 3 * dt
-        transmittance["rho"] *= np.exp(-(sigma_real + sigma_object) * dt)
+        if object_opacity == "coverage":
+            transmittance["rho"] *= np.exp(-sigma_real * dt) * (1.0 - sigma_object)
+        else:
+            transmittance["rho"] *= np.exp(-(sigma_real + sigma_object) * dt)
         transmittance["mu"] *= np.exp(-sigma_real * dt)
         t += dt
-    return radiance["rho"], radiance["mu"]
+    sky = environment_lookup(environment, d)
+    return radiance["rho"] + transmittance["rho"] * sky, radiance["mu"] + transmittance["mu"] * sky
 
 
 def lobe_intensity(coeffs: np.ndarray, toward: np.ndarray) -> np.ndarray:
@@ -185,14 +223,15 @@ def tangent_frame(normal) -> np.ndarray:
 
 
 def gather(position_world, normal, count: int, volumes: dict, origin_grid, cell_size_m: float,
-           start_cells: float, receiver_is_object: bool = False) -> tuple[np.ndarray, np.ndarray]:
+           start_cells: float, receiver_is_object: bool = False, object_opacity: str = "extinction",
+           environment: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(E_rho, E_mu): RGB irradiance at a receiver from the cone set about its normal."""
     dirs, weights, omega = cone_set(count)
     frame = tangent_frame(normal)
     e_rho, e_mu = np.zeros(3), np.zeros(3)
     for d_local, w in zip(dirs, weights):
         rho, mu = trace_pair(position_world, d_local @ frame, omega, volumes, origin_grid, cell_size_m,
-                             start_cells, receiver_is_object)
+                             start_cells, receiver_is_object, object_opacity, environment)
         e_rho += w * rho
         e_mu += w * mu
     return e_rho, e_mu

@@ -66,11 +66,43 @@ def mitsuba_scene_dict(scene: Scene, include_synthetic: bool, *, max_depth: int 
         for i, mesh in enumerate(scene.synthetic):
             key = _shape_key(SYNTHETIC_PREFIX, i, mesh.name)
             out[key] = mitsuba_mesh(mesh, key)
-    if not scene.lights:
+    if not scene.lights and scene.environment is None:
         raise InputError(f"{scene.source}: the scene has no lights")
     for i, light in enumerate(scene.lights):
         out[f"light_{i}"] = emitter_dict(light)
+    if scene.environment is not None:
+        out["environment"] = environment_dict(scene.environment)
     return out
+
+
+def environment_dict(environment) -> dict:
+    """Mitsuba's ``envmap`` of an environment light. Its image is indexed with
+    column c at phi = 2 pi (c + 0.5) / W and row r at theta = pi r / (H - 1)
+    (../shared/validation/SCHEMA.md, checked there against envmap.eval), in its
+    own frame, turned into the world by ``to_world``. A latlong probe with the
+    default orientation is passed as it is, turned by ``rotate_deg``; any other
+    probe is resampled onto that grid in world directions first."""
+    import mitsuba as mi
+
+    from ..capture.fisheye.mapping import rotation_about_up
+
+    mapping = environment.mapping
+    if mapping.is_latlong and not mapping.mirror and np.allclose(mapping.camera_to_world, np.eye(3)) \
+            and environment.min_elevation_deg <= -90.0:
+        image = environment.scale * np.asarray(environment.image_rgb, dtype=np.float32)
+        to_world = np.eye(4)
+        to_world[:3, :3] = rotation_about_up(mapping.rotate_deg)
+    else:
+        w = int(min(2048, max(512, mapping.width)))
+        h = w // 2
+        phi = 2.0 * np.pi * (np.arange(w) + 0.5) / w
+        theta = np.pi * np.arange(h) / (h - 1)
+        st = np.sin(theta)[:, None]
+        dirs = np.stack([st * np.sin(phi), np.broadcast_to(np.cos(theta)[:, None], (h, w)), -st * np.cos(phi)], -1)
+        image = environment.radiance(dirs).astype(np.float32)
+        to_world = np.eye(4)
+    return {"type": "envmap", "bitmap": mi.Bitmap(np.ascontiguousarray(image)),
+            "to_world": mi.ScalarTransform4f(to_world.tolist())}
 
 
 def is_synthetic_shape_id(shape_id: str) -> bool:

@@ -19,7 +19,8 @@ from ..errors import InputError
 from .model import Camera, DirectionalLight, MeshInstance, Scene, SpotLight
 from .reading import (intrinsic_matrix, object_transform, placed_mesh, read_mesh, read_scene_text, rigid_pose,
                       shape_mesh, unit_vector)
-from .schema import RGB, CameraSpec, DirectionalSpec, Intrinsics, Matrix4, ObjectSpec, Vec3
+from .environment import load_environment
+from .schema import RGB, CameraSpec, DirectionalSpec, Finite, Intrinsics, Matrix4, NonNeg, ObjectSpec, Vec3
 
 # A camera pose must be a rigid motion; JSON files carry ~16 digits, so anything
 # looser than this is a mistake in the file rather than rounding.
@@ -75,6 +76,13 @@ class _SpotJSON(_Model):
     falloff_start_deg: float = Field(ge=0, le=180)
 
 
+class _EnvironmentJSON(_Model):
+    type: Literal["environment"]
+    file: str
+    scale: NonNeg = 1.0
+    rotation_deg: Finite = 0.0
+
+
 class _PointJSON(_Model):
     type: Literal["point"]
     position: Vec3
@@ -111,8 +119,16 @@ def load_gt_scene(path: str | Path, background: Literal["mu"] | None = "mu") -> 
     camera = _camera(doc.camera, path)
     real = [_object(o, path, f"real[{i}]") for i, o in enumerate(doc.real)]
     synthetic = [_object(o, path, f"synthetic[{i}]") for i, o in enumerate(doc.synthetic)]
-    lights = [_light(light, path, f"lights[{i}]") for i, light in enumerate(doc.lights)]
-    if not lights:
+    lights, environment = [], None
+    for i, light in enumerate(doc.lights):
+        field = f"lights[{i}]"
+        if isinstance(light, dict) and light.get("type") == "environment":
+            if environment is not None:
+                raise InputError(f"{path}: {field}: at most one environment light")
+            environment = _environment(light, path, field)
+        else:
+            lights.append(_light(light, path, field))
+    if not lights and environment is None:
         raise InputError(f"{path}: lights: the scene has no lights")
 
     if background == "mu":
@@ -129,7 +145,18 @@ def load_gt_scene(path: str | Path, background: Literal["mu"] | None = "mu") -> 
         synthetic=synthetic,
         lights=lights,
         source=str(path),
+        environment=environment,
     )
+
+
+def _environment(raw: dict, path: Path, field: str):
+    """SCHEMA.md's environment: an equirectangular file, scale, rotation about +y
+    (the latlong probe mapping is that convention exactly, docs/probe.md)."""
+    e = _validate(_EnvironmentJSON, raw, path, field)
+    file = path.parent / e.file
+    if not file.is_file():
+        raise InputError(f"{path}: {field}.file: {file} not found")
+    return load_environment(file, model="latlong", scale=e.scale, rotate_deg=e.rotation_deg)
 
 
 def _validate(model: type[BaseModel], data, path: Path, where: str):
@@ -192,8 +219,6 @@ def _object(obj: _ObjectJSON, path: Path, field: str) -> MeshInstance:
 
 def _light(raw: dict, path: Path, field: str):
     kind = raw.get("type") if isinstance(raw, dict) else None
-    if kind == "environment":
-        raise InputError(f"{path}: {field}: environment lights are not supported yet")
     if kind == "directional":
         d = _validate(_DirectionalJSON, raw, path, field)
         return DirectionalLight(

@@ -16,6 +16,7 @@ from pydantic import ValidationError
 from ..capture.calibration import read_calibration
 from ..capture.marker import pose_from_marker
 from ..capture.probe import lights_from_probe
+from .environment import load_environment
 from ..errors import InputError
 from ..imageio import read_image_linear, srgb_to_linear
 from ..methods.registry import methods_using, unused_settings
@@ -83,7 +84,7 @@ def _describe(path: Path, text: str, exc: ValidationError) -> str:
 
 
 # Tags pydantic adds to locations inside discriminated unions.
-_UNION_TAGS = {"directional", "spot", "probe", "tuple[float, float, float]", "literal['mesh']",
+_UNION_TAGS = {"directional", "spot", "probe", "environment", "tuple[float, float, float]", "literal['mesh']",
                "literal['mesh','from_photo']"}
 
 _HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.\-]+)\s*\]\]?")
@@ -132,9 +133,12 @@ def build_scene(spec: SceneSpec, base: Path, source: str) -> Scene:
     camera = _camera(spec, resolve, source)
     real = [_object(o, resolve, f"real[{i}]", source) for i, o in enumerate(spec.real)]
     synthetic = [_object(o, resolve, f"synthetic[{i}]", source) for i, o in enumerate(spec.synthetic)]
-    lights = []
+    lights, environment = [], None
     for i, light in enumerate(spec.lights):
-        lights.extend(_lights(light, resolve, f"lights[{i}]", source))
+        if light.type == "environment":
+            environment = _environment(light, resolve, f"lights[{i}]", source)
+        else:
+            lights.extend(_lights(light, resolve, f"lights[{i}]", source))
     settings = Settings(**spec.settings.model_dump())
     volume = None if spec.volume is None else VolumeBounds(np.array(spec.volume.min), np.array(spec.volume.max))
     h, w = camera.height, camera.width
@@ -148,7 +152,8 @@ def build_scene(spec: SceneSpec, base: Path, source: str) -> Scene:
         background = np.zeros((h, w, 3), np.float32)
     return Scene(camera, background, real, synthetic, lights, settings, volume, source,
                  render_background=spec.background.render_real_scene,
-                 albedo_from_photo=tuple(i for i, o in enumerate(spec.real) if o.albedo == "from_photo"))
+                 albedo_from_photo=tuple(i for i, o in enumerate(spec.real) if o.albedo == "from_photo"),
+                 environment=environment)
 
 
 def _camera(spec: SceneSpec, resolve, source: str) -> Camera:
@@ -233,3 +238,15 @@ def _lights(spec, resolve, field: str, source: str):
                              min_elevation_deg=spec.min_elevation_deg,
                              calibration=None if spec.calibration is None else resolve(spec.calibration))
 
+
+
+def _environment(spec, resolve, field: str, source: str):
+    """The probe as one EnvironmentLight (its image read and its mapping checked now)."""
+    path = resolve(spec.path)
+    if not path.is_file():
+        raise InputError(f"{source}: {field}.path: {path} not found")
+    return load_environment(path, model=spec.model, scale=spec.scale, rotate_deg=spec.rotate_deg,
+                            camera_to_world=None if spec.camera_to_world is None else np.array(spec.camera_to_world),
+                            mirror=spec.mirror, min_elevation_deg=spec.min_elevation_deg, center=spec.center,
+                            radius=spec.radius,
+                            calibration=None if spec.calibration is None else resolve(spec.calibration))

@@ -8,10 +8,14 @@ linear RGB. Matrices are 4x4 row-major acting on column vectors.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .settings import Settings
+
+if TYPE_CHECKING:
+    from .environment import EnvironmentLight
 
 
 @dataclass(frozen=True)
@@ -123,6 +127,8 @@ class Scene:
     render_background: bool = False
     # Indices into ``real`` whose albedo is estimated from the photo (albedo = "from_photo").
     albedo_from_photo: tuple[int, ...] = ()
+    # The probe as one light at infinity (scene.environment), beside ``lights``.
+    environment: EnvironmentLight | None = None
 
     def with_settings(self, **overrides) -> "Scene":
         return replace(self, settings=replace(self.settings, **overrides))

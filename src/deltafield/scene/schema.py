@@ -116,11 +116,11 @@ class SpotSpec(Strict):
     outer_deg: Annotated[float, Field(gt=0.0, le=89.0)] = 40.0
 
 
-class ProbeSpec(Strict):
-    type: Literal["probe"]
+class _ProbeImage(Strict):
+    """A probe image and how its pixels map to world directions (docs/probe.md)."""
+
     path: str
     model: str = "latlong"
-    lights: Annotated[int, Field(ge=1, le=4096)] = 16
     rotate_deg: Finite = 0.0  # about world +y, positive turns +z towards +x (docs/probe.md)
     # The fisheye camera's orientation: 3x3 camera-to-world rotation (rows), default
     # looking straight up (docs/probe.md); mirror reads the image flipped left-right.
@@ -132,7 +132,22 @@ class ProbeSpec(Strict):
     calibration: str | None = None
 
 
-LightSpec = Annotated[DirectionalSpec | SpotSpec | ProbeSpec, Field(discriminator="type")]
+class ProbeSpec(_ProbeImage):
+    """The probe median-cut into K directional lights at load, for every method."""
+
+    type: Literal["probe"]
+    lights: Annotated[int, Field(ge=1, le=4096)] = 16
+
+
+class EnvironmentSpec(_ProbeImage):
+    """The probe as one light at infinity: dvct's cones read it; the methods that
+    need point lights get its median cut into ``settings.environment_lights``."""
+
+    type: Literal["environment"]
+    scale: NonNeg = 1.0  # multiplies the image (exposure)
+
+
+LightSpec = Annotated[DirectionalSpec | SpotSpec | ProbeSpec | EnvironmentSpec, Field(discriminator="type")]
 
 
 # Declared once, with the rest of what a setting is, in scene/settings.py.
@@ -150,14 +165,36 @@ class VolumeSpec(Strict):
         return self
 
 
+# The scene format's version. A file written by a newer deltafield (``deltafield view``
+# writes it) says so, and this one refuses it with that reason, before it reports any
+# key it does not know. Files without it are version 1.
+FORMAT_VERSION = 1
+
+
 class SceneSpec(Strict):
+    format_version: Annotated[int, Field(ge=1, le=FORMAT_VERSION, strict=True)] = FORMAT_VERSION
     camera: CameraSpec
     background: BackgroundSpec
+
+    @model_validator(mode="before")
+    @classmethod
+    def _newer_format(cls, data):
+        version = data.get("format_version") if isinstance(data, dict) else None
+        if isinstance(version, int) and not isinstance(version, bool) and version > FORMAT_VERSION:
+            raise ValueError(f"format_version = {version}: saved by a newer deltafield (this one reads format "
+                             f"{FORMAT_VERSION}); update deltafield to read it")
+        return data
     real: list[ObjectSpec] = Field(min_length=1)
     synthetic: list[ObjectSpec] = Field(default_factory=list)
     lights: list[LightSpec] = Field(min_length=1)
     settings: SettingsSpec = Field(default_factory=SettingsSpec)
     volume: VolumeSpec | None = None
+
+    @model_validator(mode="after")
+    def _one_environment(self):
+        if sum(light.type == "environment" for light in self.lights) > 1:
+            raise ValueError("lights: at most one environment light")
+        return self
 
     @model_validator(mode="after")
     def _photo_registration(self):

@@ -83,6 +83,15 @@ class Settings:
     dvct_gather_scale: Literal[1, 2, 4] = setting(
         4, "`dvct` gathers one pixel per scale x scale and brings it to every pixel by a depth- and normal-aware "
         "upsampling (docs/evaluation.md measures the error it costs)", unit="pixels")
+    environment_lights: int = setting(
+        16, "the methods that need point lights (all but `dvct`) get the environment light median-cut into this "
+        "many directional lights, each with its own shadow maps", ge=1, le=4096)
+    dvct_object_opacity: Literal["extinction", "coverage"] = setting(
+        "extinction", "how `dvct`'s cones read O's cells (filled inside, docs/radiometry.md): `extinction` averages "
+        "the extinction over a cone's footprint (a wall keeps its optical depth at every level, but a footprint O "
+        "only partly covers is over-darkened); `coverage` lets a footprint through by the share O leaves open. "
+        "Measured: extinction is closer on the light-lit examples, coverage on the probe-lit scene "
+        "(docs/evaluation.md)")
     light_registration: Literal["off", "scale", "scale_and_white_balance"] = setting(
         "off", "scale (and white-balance) the lights so that the render of the real scene matches the photo in "
         "a least-squares sense (needs a background image; reported in `timings.json`)", common=True)

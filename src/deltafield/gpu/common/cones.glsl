@@ -1,7 +1,7 @@
 // Delta cone tracing (oracle/cones.py is the reference): at a receiver, a
 // fixed set of cones about its normal, each marched once through the volumes
 // of rho (the real scene's emission plus the delta's; extinction of the real
-// scene and O) and of mu (the real scene alone). Real receivers get
+// scene and O) and of mu (the real scene alone), and ended on the environment. Real receivers get
 // E_rho - E_mu, O's receivers E_rho (O's cells left out of their own cones).
 // Included by cone_gather.frag.glsl and cone_upsample.frag.glsl.
 #include "common/sh.glsl"
@@ -11,10 +11,12 @@ const int MAX_CONES = 64;
 const float T_MIN = 0.01;
 
 uniform sampler3D u_sigma_real;     // extinction, 1/m, mip chain
-uniform sampler3D u_sigma_object;
+uniform sampler3D u_sigma_object;   // O's: extinction, or coverage with OBJECT_COVERAGE
 uniform sampler3D u_real_r, u_real_g, u_real_b;     // emission SH (intensity per cell), mip chain
 uniform sampler3D u_delta_r, u_delta_g, u_delta_b;     // the delta's VPLs but O's own
 uniform sampler3D u_object_r, u_object_g, u_object_b;  // O's own VPLs
+uniform sampler2D u_environment;    // radiance at infinity, prefiltered to the cones' aperture,
+                                    // world lat-long (scene/environment.py); black without one
 uniform int u_cone_count;
 uniform vec4 u_cones[MAX_CONES];    // local direction (about +z), weight
 uniform float u_cone_solid_angle;
@@ -24,6 +26,16 @@ mat3 tangent_frame(vec3 n) {
     vec3 helper = abs(n.y) < 0.9 ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0);
     vec3 t = normalize(cross(helper, n));
     return mat3(t, cross(n, t), n);   // columns: local x, y, z in world space
+}
+
+// What a cone sees of the environment along d (scene/environment.py's grid:
+// u = phi / 2 pi, v = theta / pi; columns wrap).
+vec3 environment_radiance(vec3 d) {
+    const float PI = 3.14159265358979;
+    float phi = atan(d.x, -d.z);
+    phi = phi < 0.0 ? phi + 2.0 * PI : phi;
+    float theta = acos(clamp(d.y, -1.0, 1.0));
+    return textureLod(u_environment, vec2(phi / (2.0 * PI), theta / PI), 0.0).rgb;
 }
 
 // The band-1 part of a cell's coefficients along ``toward``, over SH_COS1: with
@@ -68,10 +80,20 @@ vec3 cone_delta_irradiance(vec3 x, vec3 n, bool object_receiver) {
                 l_rho += t_mu * max(own, vec3(0.0)) * inv_volume * dt;
                 l_mu += t_mu * max(real, vec3(0.0)) * inv_volume * dt;
             }
+            #if OBJECT_COVERAGE
+            // u_sigma_object holds O's coverage: the share of a footprint it closes.
+            t_rho *= exp(-sigma_real * dt) * (1.0 - sigma_object);
+#else
             t_rho *= exp(-(sigma_real + sigma_object) * dt);
+#endif
             t_mu *= exp(-sigma_real * dt);
             t += dt;
         }
+        // Past the volume the environment: what each trace lets through of it
+        // (O's shadow of the sky is the difference).
+        vec3 sky = environment_radiance(d);
+        l_rho += t_rho * sky;
+        l_mu += t_mu * sky;
         e_rho += u_cones[k].w * l_rho;
         e_mu += u_cones[k].w * l_mu;
     }

@@ -51,17 +51,26 @@ class ConeGatherPass(RenderPass):
     name = "cone_gather"
     reads = {"gbuffer": "GBuffer of the receivers", "grid": "LPVGrid",
              "volumes": "ConeVolumes: extinction of the real scene and O, emission of the real scene, the delta "
-                        "and O"}
+                        "and O, the prefiltered environment"}
     writes = {"targets": "GatherTargets: added to the direct irradiance, and alone"}
     options = {"cone_count": "cones per receiver (oracle.cones.CONE_COUNTS)",
-               "start_cells": "where cones start, in cells from the surface"}
+               "start_cells": "where cones start, in cells from the surface",
+               "object_opacity": "how O's cells are read: extinction or coverage (settings.dvct_object_opacity)"}
 
     def __init__(self, ctx):
         super().__init__(ctx)
-        self.prog = programs.program(ctx, "cone_gather", ("vert", "frag"), vertex="fullscreen")
-        self.vao = ctx.vertex_array(self.prog, [])
-        self.upsample = programs.program(ctx, "cone_upsample", ("vert", "frag"), vertex="fullscreen")
-        self.upsample_vao = ctx.vertex_array(self.upsample, [])
+        self._variants: dict[str, tuple] = {}
+
+    def _programs(self, object_opacity: str) -> tuple:
+        """(gather program, its vao, upsample program, its vao) reading O's cells
+        as ``object_opacity`` ("extinction" | "coverage"), compiled once each."""
+        if object_opacity not in self._variants:
+            defines = {"OBJECT_COVERAGE": int(object_opacity == "coverage")}
+            gather = programs.program(self.ctx, "cone_gather", ("vert", "frag"), defines, vertex="fullscreen")
+            upsample = programs.program(self.ctx, "cone_upsample", ("vert", "frag"), defines, vertex="fullscreen")
+            self._variants[object_opacity] = (gather, self.ctx.vertex_array(gather, []), upsample,
+                                              self.ctx.vertex_array(upsample, []))
+        return self._variants[object_opacity]
 
     def make_targets(self, size, direct_tex, scale: int) -> GatherTargets:
         tex, alone = colour_target(self.ctx, size, "cone_gather")
@@ -71,13 +80,13 @@ class ConeGatherPass(RenderPass):
         return GatherTargets(tex, self.ctx.framebuffer(color_attachments=[direct_tex, tex]), alone, low, low_fbo,
                              scale)
 
-    def run(self, *, gbuffer, grid, volumes, targets: GatherTargets, cone_count: int, start_cells: float) -> None:
-        import moderngl
-
-        ctx, prog = self.ctx, self.prog
+    def run(self, *, gbuffer, grid, volumes, targets: GatherTargets, cone_count: int, start_cells: float,
+            object_opacity: str = "extinction") -> None:
+        prog, vao, up, up_vao = self._programs(object_opacity)
         targets.alone.clear(0.0, 0.0, 0.0, 0.0)
         samplers = {"u_pos_id": gbuffer.pos_id, "u_normal": gbuffer.normal, "u_albedo": gbuffer.albedo}
-        samplers.update(u_sigma_real=volumes.sigma_real, u_sigma_object=volumes.sigma_object)
+        samplers.update(u_sigma_real=volumes.sigma_real, u_sigma_object=volumes.sigma_object,
+                        u_environment=volumes.environment)
         for prefix, triple in (("u_real", volumes.real.textures[0]), ("u_delta", volumes.delta.textures[0]),
                                ("u_object", volumes.object.textures[0])):
             samplers.update({f"{prefix}_{ch}": tex for ch, tex in zip("rgb", triple)})
@@ -86,15 +95,14 @@ class ConeGatherPass(RenderPass):
         prog["u_scale"].value = targets.scale
         prog["u_gbuffer_size"].value = gbuffer.size
         if targets.scale == 1:
-            self._draw(targets.into_direct, gbuffer.size, self.vao, blend=True)
+            self._draw(targets.into_direct, gbuffer.size, vao, blend=True)
             return
-        self._draw(targets.low_fbo, targets.low.size, self.vao, blend=False)
-        up = self.upsample
+        self._draw(targets.low_fbo, targets.low.size, vao, blend=False)
         bind_textures(up, dict(samplers, u_gather=targets.low))
         self._cone_uniforms(up, grid, cone_count, start_cells)
         up["u_scale"].value = targets.scale
         up["u_gbuffer_size"].value = gbuffer.size
-        self._draw(targets.into_direct, gbuffer.size, self.upsample_vao, blend=True)
+        self._draw(targets.into_direct, gbuffer.size, up_vao, blend=True)
 
     @staticmethod
     def _cone_uniforms(prog, grid, cone_count: int, start_cells: float) -> None:

@@ -1,0 +1,196 @@
+"""Environment light: an HDR probe as one infinitely far light (docs/probe.md).
+
+A probe image (latlong panorama or fisheye photo; :mod:`deltafield.capture.fisheye`
+says which world direction each pixel sees) times ``scale`` is the radiance
+arriving from every direction, W/(m^2 sr). Directions the probe did not see
+(behind a fisheye's image circle, below ``min_elevation_deg``) send nothing.
+
+Two uses:
+
+* ``dvct`` reads it directly: its cones end on the environment, prefiltered to
+  the cones' aperture (:func:`prefiltered_latlong`);
+* the methods that need point lights get its median cut into K directional
+  lights (:func:`point_lights`, the ``environment_lights`` setting), each with
+  its own shadow maps: K crisp shadows where the truth has one soft one.
+
+World lat-long grids here have column c centred at phi = 2 pi (c + 0.5) / W
+and row r at theta = pi (r + 0.5) / H, with d = (sin theta sin phi, cos theta,
+-sin theta cos phi) (the axes of Mitsuba's envmap; rows at half-row centres so
+that a texture lookup is u = phi / 2 pi, v = theta / pi).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from ..errors import InputError
+from .model import DirectionalLight
+
+# The prefiltered map the cones read: its texels are narrower than the widest cone
+# aperture used (64 cones: 10 degrees half-angle) so bilinear lookup adds little blur.
+PREFILTER_SIZE = (128, 64)
+# Bins the probe's pixels are gathered into before prefiltering (energy-conserving).
+BIN_SIZE = (256, 128)
+
+
+@dataclass(frozen=True, eq=False)
+class EnvironmentLight:
+    """``image_rgb`` (H, W, 3) linear radiance as stored in the file, seen through
+    ``mapping`` (a ProbeMapping); the light is ``scale`` times it."""
+
+    image_rgb: np.ndarray
+    mapping: object
+    scale: float = 1.0
+    min_elevation_deg: float = -90.0
+    source: str = "<environment>"
+
+    @cached_property
+    def _geometry(self):
+        from ..capture.fisheye import pixel_geometry
+
+        return pixel_geometry(self.mapping, self.min_elevation_deg)
+
+    def radiance(self, dir_world: np.ndarray) -> np.ndarray:
+        """(..., 3) radiance arriving from unit world directions (towards the light)."""
+        d = np.asarray(dir_world, dtype=np.float64)
+        u, v, seen = self.mapping.world_to_pixel(d)
+        if self.min_elevation_deg > -90.0:
+            seen = seen & (d[..., 1] >= math.sin(math.radians(self.min_elevation_deg)) - 1e-12)
+        value = _bilinear(self.image_rgb, u, v, wrap_columns=self.mapping.is_latlong)
+        return np.where(seen[..., None], self.scale * value, 0.0)
+
+    def total_irradiance_w_m2(self, normal_world=(0.0, 1.0, 0.0)) -> np.ndarray:
+        """Unoccluded irradiance on a plane with this normal (for checks and notes)."""
+        g = self._geometry
+        cos = np.maximum(g.dir_world @ np.asarray(normal_world, dtype=np.float64), 0.0)
+        return self.scale * np.einsum("hw,hwc->c", g.omega_sr * cos, self.image_rgb.astype(np.float64))
+
+    def world_latlong(self, size=BIN_SIZE) -> tuple[np.ndarray, np.ndarray]:
+        """(radiance (H, W, 3), solid angle (H, W)) on a world lat-long grid: every
+        probe pixel's L dOmega added into the bin of its direction, so that where
+        every bin holds pixels (a probe finer than the bins) no light is lost or
+        made; bins no pixel falls in (a coarser probe) are sampled instead."""
+        w, h = size
+        g = self._geometry
+        used = g.omega_sr > 0.0
+        d = g.dir_world[used]
+        col, row = _latlong_index(d, w, h)
+        flat = row * w + col
+        energy = np.zeros((h * w, 3))
+        omega = np.zeros(h * w)
+        np.add.at(energy, flat, g.omega_sr[used][:, None] * self.image_rgb[used].astype(np.float64))
+        np.add.at(omega, flat, g.omega_sr[used])
+        dirs = latlong_directions(w, h)
+        bin_omega = latlong_solid_angles(w, h)
+        radiance = np.where(omega[:, None] > 0.0, self.scale * energy / np.maximum(omega, 1e-300)[:, None], 0.0)
+        empty = omega <= 0.0
+        if empty.any():
+            radiance[empty] = self.radiance(dirs.reshape(-1, 3)[empty])
+        return radiance.reshape(h, w, 3), bin_omega
+
+    def prefiltered_latlong(self, half_angle_rad: float, size=PREFILTER_SIZE) -> np.ndarray:
+        """(H, W, 3) mean radiance over the cone of ``half_angle_rad`` about each
+        texel's direction: what a cone of that aperture sees of the environment."""
+        return prefilter(*self.world_latlong(), half_angle_rad, size)
+
+    def point_lights(self, count: int) -> list[DirectionalLight]:
+        """Median cut into ``count`` directional lights (capture.probe, brightest first)."""
+        from ..capture.probe import sample_probe
+
+        result = sample_probe(self.scale * np.asarray(self.image_rgb, dtype=np.float64), self.mapping, count,
+                              self.min_elevation_deg, self.source)
+        return list(result.lights)
+
+
+def load_environment(path, model: str = "latlong", scale: float = 1.0, rotate_deg: float = 0.0,
+                     camera_to_world=None, mirror: bool = False, min_elevation_deg: float | None = None,
+                     center=None, radius=None, calibration=None) -> EnvironmentLight:
+    """Read a probe file as an environment light; InputError names the file and field."""
+    from ..capture.probe import probe_mapping_for, read_probe_image
+
+    source = str(path)
+    if not math.isfinite(scale) or scale < 0.0:
+        raise InputError(f"{source}: scale: must be a finite number >= 0, got {scale}")
+    image = read_probe_image(path)
+    h, w = image.shape[:2]
+    mapping = probe_mapping_for(w, h, model, center, radius, camera_to_world, rotate_deg, mirror, calibration, source)
+    # As the probe's median cut: a fisheye looking up sees the ground near its rim, a
+    # latlong panorama is a whole sphere.
+    min_elevation = (-90.0 if model == "latlong" else 0.0) if min_elevation_deg is None else float(min_elevation_deg)
+    return EnvironmentLight(image, mapping, float(scale), min_elevation, source)
+
+
+def _latlong_index(d: np.ndarray, w: int, h: int) -> tuple[np.ndarray, np.ndarray]:
+    phi = np.mod(np.arctan2(d[..., 0], -d[..., 2]), 2.0 * math.pi)
+    theta = np.arccos(np.clip(d[..., 1], -1.0, 1.0))
+    col = np.minimum((phi / (2.0 * math.pi) * w).astype(np.int64), w - 1)
+    row = np.minimum((theta / math.pi * h).astype(np.int64), h - 1)
+    return col, row
+
+
+def latlong_directions(w: int, h: int) -> np.ndarray:
+    """(H, W, 3) unit directions of a world lat-long grid's texel centres."""
+    phi = 2.0 * math.pi * (np.arange(w) + 0.5) / w
+    theta = math.pi * (np.arange(h) + 0.5) / h
+    st = np.sin(theta)[:, None]
+    return np.stack([st * np.sin(phi)[None, :], np.broadcast_to(np.cos(theta)[:, None], (h, w)),
+                     -st * np.cos(phi)[None, :]], axis=-1)
+
+
+def latlong_solid_angles(w: int, h: int) -> np.ndarray:
+    """(H, W) solid angle of each texel (they sum to 4 pi)."""
+    edges = np.cos(math.pi * np.arange(h + 1) / h)
+    return np.broadcast_to(((edges[:-1] - edges[1:]) * 2.0 * math.pi / w)[:, None], (h, w)).copy()
+
+
+def prefilter(radiance: np.ndarray, omega: np.ndarray, half_angle_rad: float, size=PREFILTER_SIZE) -> np.ndarray:
+    """Cone-averaged radiance of a world lat-long map onto a coarser one whose
+    width divides the source's. Turning a direction about +y by one output
+    column shifts the source by a whole number of columns, so each output row is
+    one kernel (the source bins inside the cone about that row's first texel)
+    correlated around the circle with the source: an FFT along the columns."""
+    w, h = size
+    hs, ws = radiance.shape[:2]
+    if ws % w:
+        raise ValueError(f"prefilter: output width {w} must divide the source's {ws}")
+    step = ws // w
+    src_dirs = latlong_directions(ws, hs)
+    weighted = np.concatenate([radiance * omega[..., None], omega[..., None]], axis=-1)  # (hs, ws, 4)
+    f_src = np.fft.rfft(weighted, axis=1)
+    first = latlong_directions(w, h)[:, 0]  # (h, 3): each output row's first texel
+    cos_half = math.cos(half_angle_rad)
+    out = np.zeros((h, w, 3))
+    for r in range(h):
+        kernel = (src_dirs @ first[r] >= cos_half).astype(np.float64)  # (hs, ws)
+        spectrum = (np.conj(np.fft.rfft(kernel, axis=1))[..., None] * f_src).sum(axis=0)  # (ws//2+1, 4)
+        corr = np.fft.irfft(spectrum, n=ws, axis=0)[::step][:w]  # lag step * c for column c
+        out[r] = corr[:, :3] / np.maximum(corr[:, 3:], 1e-300)
+    return np.maximum(out, 0.0)  # FFT round-off can leave -1e-17 where the sky is black
+
+
+def _bilinear(image: np.ndarray, u: np.ndarray, v: np.ndarray, wrap_columns: bool) -> np.ndarray:
+    h, w = image.shape[:2]
+    u = np.asarray(u, dtype=np.float64)
+    v = np.clip(np.asarray(v, dtype=np.float64), 0.0, h - 1)
+    if not wrap_columns:
+        u = np.clip(u, 0.0, w - 1)
+    u0, v0 = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+    fu, fv = (u - u0)[..., None], (v - v0)[..., None]
+
+    def col(c):
+        return np.mod(c, w) if wrap_columns else np.clip(c, 0, w - 1)
+
+    r0, r1 = np.clip(v0, 0, h - 1), np.clip(v0 + 1, 0, h - 1)
+    c0, c1 = col(u0), col(u0 + 1)
+    img = np.asarray(image, dtype=np.float64)
+    return ((1 - fv) * ((1 - fu) * img[r0, c0] + fu * img[r0, c1])
+            + fv * ((1 - fu) * img[r1, c0] + fu * img[r1, c1]))
+
+
+def cone_half_angle_rad(cone_count: int) -> float:
+    """Half-angle of a cone of solid angle 2 pi / K: 2 pi (1 - cos a) = 2 pi / K."""
+    return math.acos(1.0 - 1.0 / cone_count)

@@ -1,0 +1,191 @@
+"""The environment light: one probe at infinity (scene/environment.py), read by
+dvct's cones and median-cut into point lights for the other methods; its
+prefiltering, its loading from TOML and scene JSON, the Mitsuba reference's
+envmap, and the cones' analytic shadow of a disc under a uniform sky."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from deltafield.errors import InputError
+from deltafield.methods import open_renderer
+from deltafield.oracle import cones
+from deltafield.scene import environment as env
+from deltafield.scene.loader import load_scene
+from helpers import demo, write_json_scene, write_toml
+
+
+def write_hdr(path, image_rgb) -> str:
+    cv2.imwrite(str(path), np.ascontiguousarray(np.asarray(image_rgb, np.float32)[..., ::-1]))
+    return str(path)
+
+
+def sky_with_sun(h=32, w=64, sky=0.5, sun=(200.0, 180.0, 150.0), row=4, col=40):
+    image = np.full((h, w, 3), sky, np.float32)
+    image[row, col] = sun
+    return image
+
+
+def test_prefilter_is_the_cone_mean_and_keeps_a_uniform_sky():
+    rng = np.random.default_rng(2)
+    radiance = rng.uniform(0, 1, (32, 64, 3))
+    omega = env.latlong_solid_angles(64, 32)
+    assert omega.sum() == pytest.approx(4 * math.pi)
+    half = env.cone_half_angle_rad(16)
+    out = env.prefilter(radiance, omega, half, size=(32, 16))
+    src = env.latlong_directions(64, 32).reshape(-1, 3)
+    d = env.latlong_directions(32, 16)
+    for r, c in [(0, 0), (5, 17), (15, 31), (8, 3)]:
+        inside = src @ d[r, c] >= math.cos(half)
+        want = (radiance.reshape(-1, 3)[inside] * omega.reshape(-1)[inside, None]).sum(0) / omega.reshape(-1)[inside].sum()
+        np.testing.assert_allclose(out[r, c], want, rtol=1e-9)
+    np.testing.assert_allclose(env.prefilter(np.full((32, 64, 3), 2.0), omega, half, (32, 16)), 2.0, rtol=1e-12)
+
+
+def test_binning_keeps_the_probes_energy(tmp_path):
+    # A probe finer than the bins: their L dOmega is kept, to 1e-4 (measured 1.4e-5: the few
+    # tiny bins at the poles that no pixel's direction falls in are sampled instead).
+    light = env.load_environment(write_hdr(tmp_path / "sky.hdr", sky_with_sun(256, 512, row=30, col=320)),
+                                 scale=2.0, rotate_deg=30.0)
+    radiance, omega = light.world_latlong()
+    g = light._geometry
+    total = 2.0 * np.einsum("hw,hwc->c", g.omega_sr, light.image_rgb.astype(np.float64))
+    np.testing.assert_allclose((radiance * omega[..., None]).sum((0, 1)), total, rtol=1e-4)
+    # the sun lands where the rotated probe puts it
+    sun_dir, _ = light.mapping.pixel_to_world(np.array(320.0), np.array(30.0))
+    row, col = np.unravel_index(np.argmax(radiance[..., 0]), radiance.shape[:2])
+    assert env.latlong_directions(*radiance.shape[1::-1])[row, col] @ sun_dir > 0.99
+
+
+def test_a_probe_coarser_than_the_bins_is_sampled_and_a_uniform_sky_stays_uniform(tmp_path):
+    light = env.load_environment(write_hdr(tmp_path / "sky.hdr", np.full((8, 16, 3), 0.7, np.float32)))
+    radiance, _ = light.world_latlong()
+    np.testing.assert_allclose(radiance, light.image_rgb[0, 0, 0], rtol=1e-6)  # 0.7 as RGBE stores it
+
+
+def test_point_lights_carry_the_whole_sphere(tmp_path):
+    light = env.load_environment(write_hdr(tmp_path / "sky.hdr", sky_with_sun()), scale=1.5)
+    lights = light.point_lights(8)
+    g = light._geometry
+    total = 1.5 * np.einsum("hw,hwc->c", g.omega_sr, light.image_rgb.astype(np.float64))
+    np.testing.assert_allclose(sum(x.irradiance_w_m2 for x in lights), total, rtol=1e-9)
+
+
+def _toml_scene(folder, **light):
+    cv2.imwrite(str(folder / "photo.png"), np.full((36, 48, 3), 128, np.uint8))
+    doc = {
+        # examples/tabletop's camera, 0.6 m closer, at 48 x 36
+        "camera": {"width": 48, "height": 36, "intrinsics": {"fx": 42.0, "fy": 42.0, "cx": 23.5, "cy": 17.5},
+                   "world_to_camera": [[0.99388, 0.0, -0.11043, 0.0], [0.05338, -0.87542, 0.48041, 0.04377],
+                                       [-0.09667, -0.48337, -0.87006, 0.45858], [0, 0, 0, 1]]},
+        "background": {"image": "photo.png"},
+        "real": [{"name": "table", "shape": "quad", "size": [1.0, 1.0], "albedo": [0.6, 0.6, 0.6]}],
+        "synthetic": [{"name": "ball", "shape": "sphere", "size": [0.06], "albedo": [0.8, 0.2, 0.1],
+                       "object_to_world": [[1, 0, 0, 0], [0, 1, 0, 0.061], [0, 0, 1, 0], [0, 0, 0, 1]]}],
+        "lights": [{"type": "environment", "path": "sky.hdr"} | light],
+        "settings": {"method": "dvct", "lpv_resolution": 16, "rsm_resolution": 64, "dvct_gather_scale": 1},
+    }
+    return write_toml(folder, doc)
+
+
+def test_toml_environment_loads_and_bad_values_name_the_field(tmp_path):
+    write_hdr(tmp_path / "sky.hdr", sky_with_sun())
+    scene = load_scene(_toml_scene(tmp_path, scale=3.0, rotate_deg=10.0))
+    assert scene.lights == [] and scene.environment.scale == 3.0
+    assert scene.environment.mapping.rotate_deg == 10.0
+    for light, message in [({"scale": -1.0}, "scale"), ({"scale": "nan"}, "scale"), ({"path": "none.hdr"}, "none.hdr"),
+                           ({"model": "fisheye9"}, "model"), ({"colour": 1}, "colour")]:
+        with pytest.raises(InputError, match=message):
+            load_scene(_toml_scene(tmp_path, **light))
+
+
+def test_json_environment_loads_as_schema_md_says(tmp_path):
+    write_hdr(tmp_path / "probe.hdr", sky_with_sun())
+    path = write_json_scene(tmp_path, lights=[{"type": "environment", "file": "probe.hdr", "scale": 3.0,
+                                               "rotation_deg": 15.0}])
+    scene = load_scene(path) if False else __import__("deltafield.scene.gtjson", fromlist=["x"]).load_gt_scene(
+        path, background=None)
+    assert scene.lights == [] and scene.environment.scale == 3.0 and scene.environment.mapping.rotate_deg == 15.0
+    # SCHEMA.md: d_env = Ry(a)^T d, phi = atan2(x, -z), theta = acos(y), x = phi / 2pi W - 0.5, y = theta / pi (H-1)
+    d = np.array([0.3, 0.5, -0.81])
+    d /= np.linalg.norm(d)
+    a = math.radians(15.0)
+    ry = np.array([[math.cos(a), 0, math.sin(a)], [0, 1, 0], [-math.sin(a), 0, math.cos(a)]])
+    de = ry.T @ d
+    x = (math.atan2(de[0], -de[2]) % (2 * math.pi)) / (2 * math.pi) * 64 - 0.5
+    y = math.acos(de[1]) / math.pi * 31
+    u, v, _ = scene.environment.mapping.world_to_pixel(d)
+    assert (float(u), float(v)) == pytest.approx((x, y), abs=1e-9)
+    with pytest.raises(InputError, match="at most one environment"):
+        __import__("deltafield.scene.gtjson", fromlist=["x"]).load_gt_scene(write_json_scene(
+            tmp_path, lights=[{"type": "environment", "file": "probe.hdr"}] * 2), background=None)
+
+
+def test_point_light_methods_get_the_median_cut(tmp_path, ctx):
+    write_hdr(tmp_path / "sky.hdr", sky_with_sun())
+    scene = load_scene(_toml_scene(tmp_path)).with_settings(method="dr", environment_lights=4)
+    with open_renderer(scene, ctx) as renderer:
+        assert len(renderer.scene.lights) == 4 and renderer.scene.environment is None
+    with open_renderer(scene.with_settings(method="dvct", environment_lights=16), ctx) as renderer:
+        assert renderer.scene.lights == [] and renderer.scene.environment is not None
+
+
+def test_dvct_refuses_to_render_a_photo_of_an_environment_lit_scene(tmp_path, ctx):
+    write_hdr(tmp_path / "sky.hdr", sky_with_sun())
+    scene = load_scene(_toml_scene(tmp_path))
+    scene.render_background = True
+    with pytest.raises(InputError, match="render_real_scene"):
+        open_renderer(scene, ctx)
+
+
+def test_dvct_under_a_sky_shades_o_and_darkens_the_table_under_it(tmp_path, ctx):
+    write_hdr(tmp_path / "sky.hdr", np.full((16, 32, 3), 1.0, np.float32))
+    scene = load_scene(_toml_scene(tmp_path))
+    with open_renderer(scene, ctx) as renderer:
+        renderer.render_frame()
+        images = renderer.images()
+    delta = (images.composite - images.background)[..., 0]
+    real = ~images.mask
+    assert images.mask.any() and np.all(np.isfinite(images.composite))
+    assert delta[real].min() < -0.05 and delta[real].max() <= 1e-6  # a shadow, nothing brighter
+    # the darkest real pixel lies next to O (the contact shadow), not at the image edge
+    rows, cols = np.nonzero(images.mask)
+    r, c = np.unravel_index(np.argmin(np.where(real, delta, 0.0)), delta.shape)
+    assert abs(r - rows.mean()) < 12 and abs(c - cols.mean()) < 12
+    # O is lit by the sky: about albedo * L on its upper half (pi L irradiance, over pi), less below
+    assert 0.2 < images.composite[images.mask][:, 0].max() < 0.8 * 1.05
+    scene.synthetic = []
+    with open_renderer(scene, ctx) as renderer:
+        renderer.render_frame()
+        empty = renderer.images()
+    assert np.array_equal(empty.composite, empty.background)
+
+
+@pytest.mark.parametrize("height_cells, radius_cells", [(4, 4), (6, 6), (8, 4), (4, 8)])
+def test_cones_block_about_pi_l_sin2_of_a_disc_under_a_uniform_sky(height_cells, radius_cells):
+    """An opaque disc (one cell thick, O's extinction) above a receiver under a
+    uniform sky L blocks pi L sin^2(a) of its irradiance (a: the disc's half-angle
+    seen from the receiver). With 64 cones and OBJECT_CELL_OPTICAL_DEPTH, measured:
+    1.02-1.15 of it on these discs (a footprint half on the disc's rim blocks a
+    little more than half); the bound below is what we hold."""
+    n, s = 32, 0.1
+    zero, zero_sh = np.zeros((n, n, n)), np.zeros((n, n, n, 3, 4))
+    x = (np.arange(n) + 0.5) * s
+    gx, gy = np.meshgrid(x, x, indexing="xy")
+    sigma = np.zeros((n, n, n))
+    sigma[height_cells][(gx - 1.6) ** 2 + (gy - 1.6) ** 2 < (radius_cells * s) ** 2] = \
+        cones.extinction(1.0, s, cones.OBJECT_CELL_OPTICAL_DEPTH)
+    volumes = {"sigma_real": cones.mip_chain(zero), "sigma_object": cones.mip_chain(sigma),
+               "emission_real": cones.mip_chain(zero_sh), "emission_delta": cones.mip_chain(zero_sh),
+               "emission_object": cones.mip_chain(zero_sh)}
+    sky = np.ones((8, 16, 3))
+    e_rho, e_mu = cones.gather(np.array([1.6, 1.6, 0.05]), np.array([0.0, 0.0, 1.0]), 64, volumes, np.zeros(3), s,
+                               2.0, environment=sky)
+    assert e_mu[0] == pytest.approx(math.pi, rel=1e-12)  # nothing in the way: pi L exactly
+    analytic = math.pi * radius_cells ** 2 / (radius_cells ** 2 + height_cells ** 2)
+    assert 0.95 < (e_mu[0] - e_rho[0]) / analytic < 1.2
