@@ -1,6 +1,6 @@
 """Write the synthetic-real example scenes (the protocol of docs/evaluation.md).
 
-For each validation scene description (shared/validation/*/scene.json, read with
+For each validation scene description (the third lit by an HDR probe alone) (shared/validation/*/scene.json, read with
 ``load_gt_scene``), this writes into ``examples/<name>_synth/``:
 
 * ``scene.toml``: the same scene in the TOML format; its background "photo" is
@@ -33,6 +33,7 @@ SHARED = ROOT.parent / "shared"
 SCENES = {
     "bunny_corner": SHARED / "validation" / "public_bunny_corner" / "scene.json",
     "teapot_desk": SHARED / "validation" / "public_teapot_desk" / "scene.json",
+    "spot_probe": SHARED / "validation" / "public_spot_probe" / "scene.json",  # lit by an HDR probe alone
 }
 MAX_DEPTH = 3
 SEED = 0
@@ -85,6 +86,10 @@ def toml_text(scene, raw: dict, scene_dir: Path, json_path: Path, spp: int) -> s
             lines += ['type = "spot"', f"position = {_vec(light.position_world)}",
                       f"direction = {_vec(light.direction_world)}", f"intensity = {_vec(light.intensity_w_sr)}",
                       f"inner_deg = {light.inner_deg!r}", f"outer_deg = {light.outer_deg!r}"]
+    if scene.environment is not None:
+        probe = Path(scene.environment.source).resolve()
+        lines += ["", "[[lights]]", 'type = "environment"', f'path = "{os.path.relpath(probe, scene_dir)}"',
+                  f"scale = {scene.environment.scale!r}", f"rotate_deg = {scene.environment.mapping.rotate_deg!r}"]
     lines += ["", "[settings]", "lpv_resolution = 32", "propagation_steps = 32", "rsm_resolution = 512", ""]
     return "\n".join(lines)
 
@@ -103,6 +108,11 @@ def same_scene(a, b) -> None:
         assert type(x) is type(y)
         for field in x.__dataclass_fields__:
             assert np.allclose(getattr(x, field), getattr(y, field)), field
+    assert (a.environment is None) == (b.environment is None)
+    if a.environment is not None:
+        assert a.environment.scale == b.environment.scale
+        assert a.environment.mapping.describe() == b.environment.mapping.describe()
+        assert np.array_equal(a.environment.image_rgb, b.environment.image_rgb)
 
 
 def build(name: str, json_path: Path, spp: int) -> None:

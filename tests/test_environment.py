@@ -149,10 +149,14 @@ def test_dvct_under_a_sky_shades_o_and_darkens_the_table_under_it(tmp_path, ctx)
     with open_renderer(scene, ctx) as renderer:
         renderer.render_frame()
         images = renderer.images()
-    delta = (images.composite - images.background)[..., 0]
+    delta_rgb = images.composite - images.background
+    delta = delta_rgb[..., 0]
     real = ~images.mask
     assert images.mask.any() and np.all(np.isfinite(images.composite))
-    assert delta[real].min() < -0.05 and delta[real].max() <= 1e-6  # a shadow, nothing brighter
+    # a shadow, and the orange ball's own bounce (through the surfels) far weaker and orange
+    assert delta[real].min() < -0.05 and 0.0 < delta[real].max() < 0.01 * -delta[real].min()
+    bright = real & (delta > 0)
+    assert delta_rgb[bright].sum(0)[0] > 3 * delta_rgb[bright].sum(0)[2]
     # the darkest real pixel lies next to O (the contact shadow), not at the image edge
     rows, cols = np.nonzero(images.mask)
     r, c = np.unravel_index(np.argmin(np.where(real, delta, 0.0)), delta.shape)
@@ -166,26 +170,124 @@ def test_dvct_under_a_sky_shades_o_and_darkens_the_table_under_it(tmp_path, ctx)
     assert np.array_equal(empty.composite, empty.background)
 
 
+def _sky_volumes(sigma_object, n):
+    zero, zero_sh = np.zeros((n, n, n)), np.zeros((n, n, n, 3, 4))
+    return {"sigma_real": cones.mip_chain(zero), "sigma_object": cones.mip_chain(sigma_object),
+            "emission_real": cones.mip_chain(zero_sh), "emission_delta": cones.mip_chain(zero_sh),
+            "emission_object": cones.mip_chain(zero_sh)}
+
+
+@pytest.mark.parametrize("height_cells, radius_cells", [(6, 3), (8, 4), (10, 6), (12, 4)])
+def test_cones_block_about_pi_l_sin2_of_a_solid_ball_under_a_uniform_sky(height_cells, radius_cells):
+    """A solid opaque ball (radius r, centre h above a receiver) under a uniform
+    sky L blocks pi L (r / h)^2. Measured with 32 cones: coverage (the default)
+    1.13-1.27 of it (the footprint's blur fattens the ball a little),
+    extinction 2.0-3.9 (a footprint the ball partly covers is closed)."""
+    n, s = 32, 0.1
+    x = (np.arange(n) + 0.5) * s
+    gx, gy = np.meshgrid(x, x, indexing="xy")
+    ball = ((gx[None] - 1.6) ** 2 + (gy[None] - 1.6) ** 2 + (x[:, None, None] - height_cells * s - 0.05) ** 2
+            < (radius_cells * s) ** 2).astype(np.float64)
+    analytic = math.pi * (radius_cells / height_cells) ** 2
+    sky = np.ones((8, 16, 3))
+    blocked = {}
+    for mode, sigma in (("coverage", cones.coverage(ball)),
+                        ("extinction", cones.extinction(ball, s, cones.OBJECT_CELL_OPTICAL_DEPTH))):
+        e_rho, e_mu = cones.gather(np.array([1.6, 1.6, 0.05]), np.array([0.0, 0.0, 1.0]), 32, _sky_volumes(sigma, n),
+                                   np.zeros(3), s, 2.0, object_opacity=mode, environment=sky)
+        blocked[mode] = (e_mu[0] - e_rho[0]) / analytic
+    assert 1.0 < blocked["coverage"] < 1.35
+    assert blocked["extinction"] > 1.6
+
+
 @pytest.mark.parametrize("height_cells, radius_cells", [(4, 4), (6, 6), (8, 4), (4, 8)])
 def test_cones_block_about_pi_l_sin2_of_a_disc_under_a_uniform_sky(height_cells, radius_cells):
-    """An opaque disc (one cell thick, O's extinction) above a receiver under a
-    uniform sky L blocks pi L sin^2(a) of its irradiance (a: the disc's half-angle
-    seen from the receiver). With 64 cones and OBJECT_CELL_OPTICAL_DEPTH, measured:
-    1.02-1.15 of it on these discs (a footprint half on the disc's rim blocks a
-    little more than half); the bound below is what we hold."""
+    """An opaque disc one cell thin above a receiver under a uniform sky L blocks
+    pi L sin^2(a) of its irradiance (a: the disc's half-angle seen from the
+    receiver). With 64 cones, measured: extinction (OBJECT_CELL_OPTICAL_DEPTH)
+    1.02-1.15 of it; coverage 0.2-0.7 (a coarse footprint averages the disc with
+    the empty cells beside it: a thin O leaks)."""
     n, s = 32, 0.1
-    zero, zero_sh = np.zeros((n, n, n)), np.zeros((n, n, n, 3, 4))
     x = (np.arange(n) + 0.5) * s
     gx, gy = np.meshgrid(x, x, indexing="xy")
     sigma = np.zeros((n, n, n))
     sigma[height_cells][(gx - 1.6) ** 2 + (gy - 1.6) ** 2 < (radius_cells * s) ** 2] = \
         cones.extinction(1.0, s, cones.OBJECT_CELL_OPTICAL_DEPTH)
-    volumes = {"sigma_real": cones.mip_chain(zero), "sigma_object": cones.mip_chain(sigma),
-               "emission_real": cones.mip_chain(zero_sh), "emission_delta": cones.mip_chain(zero_sh),
-               "emission_object": cones.mip_chain(zero_sh)}
     sky = np.ones((8, 16, 3))
-    e_rho, e_mu = cones.gather(np.array([1.6, 1.6, 0.05]), np.array([0.0, 0.0, 1.0]), 64, volumes, np.zeros(3), s,
-                               2.0, environment=sky)
+    e_rho, e_mu = cones.gather(np.array([1.6, 1.6, 0.05]), np.array([0.0, 0.0, 1.0]), 64, _sky_volumes(sigma, n),
+                               np.zeros(3), s, 2.0, object_opacity="extinction", environment=sky)
     assert e_mu[0] == pytest.approx(math.pi, rel=1e-12)  # nothing in the way: pi L exactly
     analytic = math.pi * radius_cells ** 2 / (radius_cells ** 2 + height_cells ** 2)
     assert 0.95 < (e_mu[0] - e_rho[0]) / analytic < 1.2
+
+
+def test_surfel_light_matches_the_oracle_and_marks_what_o_changes(ctx):
+    from deltafield.gpu.lpv import LPVGrid
+    from deltafield.gpu.passes.rsm import RSMPass
+    from deltafield.gpu.passes.surfel_light import SurfelLightPass
+    from test_dvct import CELL, ORIGIN, RES, _empty_volumes, _gpu_volumes
+
+    rng = np.random.default_rng(3)
+    n = RES
+    ball = np.zeros((n, n, n))
+    ball[4:6, 4:6, 3:5] = 0.9  # O's coverage
+    vol = _empty_volumes(n, sigma_object=ball)
+    sky = rng.uniform(0.2, 1.0, (4, 8, 3))
+    volumes = _gpu_volumes(ctx, vol, sky)
+    r = 4
+    pos = ORIGIN + rng.uniform(1.5, n - 1.5, (r, r, 3)) * CELL
+    pos[0, 0] = ORIGIN + np.array([4.5, 2.5, 4.0]) * CELL  # right under O
+    normal = rng.normal(size=(r, r, 3))
+    normal[0, 0] = (0.0, 1.0, 0.0)
+    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+    ids = np.ones((r, r))
+    ids[3] = 2.0  # the last row on O (first_object_id 2)
+    ids[2, 3] = 0.0  # an unused texel
+    albedo_area = np.concatenate([rng.uniform(0.1, 0.9, (r, r, 3)), rng.uniform(1e-4, 1e-3, (r, r, 1))], -1)
+    light_pass = SurfelLightPass(ctx)
+    surfels = light_pass.upload(np.concatenate([pos, ids[..., None]], -1).astype("f4"),
+                                np.concatenate([normal, np.zeros((r, r, 1))], -1).astype("f4"),
+                                albedo_area.astype("f4"), "test")
+    rsm_rho, rsm_mu = RSMPass(ctx).make_targets(r, "rho"), RSMPass(ctx).make_targets(r, "mu")
+    light_pass.run(surfels=surfels, grid=LPVGrid(ORIGIN, CELL, n), volumes=volumes, rsm_rho=rsm_rho, rsm_mu=rsm_mu,
+                   cone_count=16, start_cells=1.0, object_opacity="coverage", first_object_id=2)
+    read = {name: {k: np.frombuffer(getattr(rsm, k).read(), np.float32).reshape(r, r, 4) for k in ("pos_id", "flux")}
+            for name, rsm in (("rho", rsm_rho), ("mu", rsm_mu))}
+    for j in range(r):
+        for i in range(r):
+            if ids[j, i] == 0:
+                assert read["rho"]["pos_id"][j, i, 3] == 0 and read["mu"]["pos_id"][j, i, 3] == 0
+                continue
+            on_o = ids[j, i] == 2
+            e_rho, e_mu = cones.gather(pos[j, i], normal[j, i], 16, vol, ORIGIN, CELL, 1.0, receiver_is_object=on_o,
+                                       object_opacity="coverage", environment=sky)
+            scale = albedo_area[j, i, :3] * albedo_area[j, i, 3]
+            np.testing.assert_allclose(read["rho"]["flux"][j, i, :3], scale * e_rho, rtol=1e-4)
+            if on_o:
+                assert read["mu"]["pos_id"][j, i, 3] == 0  # O is not in mu
+            else:
+                np.testing.assert_allclose(read["mu"]["flux"][j, i, :3], scale * e_mu, rtol=1e-4)
+                shaded = not np.array_equal(e_rho, e_mu)
+                assert read["rho"]["pos_id"][j, i, 3] == ids[j, i] + (0.5 if shaded else 0.0)
+    assert read["rho"]["pos_id"][0, 0, 3] == 1.5  # the surfel under O is one O shades
+
+
+def test_surfels_cover_the_real_surfaces_inside_the_volume_and_o():
+    from deltafield.gpu.passes.surfel_light import sample_surfels
+
+    scene = demo(32, 24)
+    lo, hi = np.array([-0.3, -0.1, -0.3]), np.array([0.3, 0.5, 0.3])
+    pos_id, normal, albedo_area = sample_surfels(scene.real, scene.synthetic, lo, hi, 32)
+    used = pos_id[..., 3] > 0
+    assert np.all(pos_id[used][:, :3] >= lo - 1e-9) and np.all(pos_id[used][:, :3] <= hi + 1e-9)
+    real = used & (pos_id[..., 3] <= len(scene.real))
+    # both sides of every real point: the normals sum to nothing
+    assert np.abs(normal[real][:, :3].sum(0)).max() < 1e-3 * real.sum()
+    # O's area is its surface's (a sphere of the demo, inside the box)
+    o = pos_id[..., 3] > len(scene.real)
+    sphere = scene.synthetic[0]
+    tri = sphere.vertices_world[sphere.faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+    assert albedo_area[o][:, 3].sum() == pytest.approx(area, rel=1e-5)
+    again = sample_surfels(scene.real, scene.synthetic, lo, hi, 32)
+    assert all(np.array_equal(a, b) for a, b in zip((pos_id, normal, albedo_area), again))

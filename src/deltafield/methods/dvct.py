@@ -35,6 +35,7 @@ from ..gpu.occlusion import fill_enclosed, object_opacity
 from ..gpu.passes.cone_gather import ConeGatherPass
 from ..gpu.passes.downsample import DownsamplePass, mip_texture
 from ..gpu.passes.publish import PublishPass
+from ..gpu.passes.surfel_light import SurfelLightPass, sample_surfels
 from ..oracle.cones import OBJECT_CELL_OPTICAL_DEPTH, coverage, extinction
 from ..scene.environment import cone_half_angle_rad
 from .base import read_rgb
@@ -61,6 +62,11 @@ class ConeVolumes:
     def release(self) -> None:
         for obj in (self.sigma_real, self.sigma_object, self.real, self.delta, self.object, self.environment):
             obj.release()
+
+
+# Surfels per side of the environment's "RSM": 128^2, half on the real surfaces
+# inside the volume (both sides of 4096 points), half on O.
+SURFEL_RESOLUTION = 128
 
 
 def environment_texture(ctx, environment, cone_count: int):
@@ -118,10 +124,30 @@ class DVCTRenderer(RSMInjection, DRRenderer):
             self.downsample_pass.run(texture=texture)
         self.gather_targets = self.gather_pass.make_targets(self.gbuffer.size, self.direct_tex,
                                                             s.dvct_gather_scale)
+        self.surfel_light = None if self.scene.environment is None else self._light_surfels()
+
+    def _light_surfels(self):
+        """The environment's first bounce: surfels lit by the cones, as an RSM pair
+        of rho and mu (gpu/passes/surfel_light.py), made when O is placed."""
+        s, grid = self.scene.settings, self.grid
+        light_pass = SurfelLightPass.shared(self.ctx)
+        r = min(SURFEL_RESOLUTION, s.rsm_resolution)
+        surfels = light_pass.upload(*sample_surfels(self.scene.real, self.synthetic_inside, grid.origin_world,
+                                                    grid.max_world, r), "dvct.surfels")
+        pair = (self.rsm_pass.make_targets(r, "dvct.surfels.rho"), self.rsm_pass.make_targets(r, "dvct.surfels.mu"))
+        light_pass.run(surfels=surfels, grid=grid, volumes=self.volumes, rsm_rho=pair[0], rsm_mu=pair[1],
+                       cone_count=s.dvct_cones, start_cells=s.dvct_start_cells, object_opacity=s.dvct_object_opacity,
+                       first_object_id=len(self.real) + 1)
+        surfels.release()
+        return pair
 
     def build_static(self) -> None:
-        """The real scene's emission: every light's VPLs of mu, once."""
+        """The real scene's emission: every light's VPLs of mu, and the
+        environment's (its surfels in mu), once."""
         self.inject_real_scene()
+        if self.surfel_light is not None:
+            self.inject_field_pass.run(rsm=self.surfel_light[1], grid=self.grid, settings=self.scene.settings,
+                                       atlas=self.atlas)
         self._publish(self.volumes.real)
 
     def _publish(self, volumes: SHVolumes, triple=None) -> None:
@@ -137,6 +163,8 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         super().light_passes(stage, index, light, view)
 
     def end_lights(self, stage) -> None:
+        if self.surfel_light is not None:
+            self.inject_light(stage, *self.surfel_light)  # the environment's bounce, as one more light's
         with stage("propagate"):  # the volumes' work: no propagation, their mip chains
             self._publish(self.volumes.delta)  # the atlas's second triple: every VPL but O's
             self._publish(self.volumes.object, self.atlas.everything)  # its first: O's own VPLs
@@ -165,6 +193,8 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         }
 
     def release_method(self) -> None:
+        for rsm in self.surfel_light or ():
+            rsm.release()
         self.release_injection()
         self.volumes.release()
         self.gather_targets.release()

@@ -41,12 +41,15 @@ class RSMInjection:
     # False: the DLPV's delta (all four terms); dvct keeps O's own VPLs apart.
     split_object_vpls = False
 
-    def inject_light(self, stage) -> None:
-        """This light's delta into the atlas (its RSMs are in place)."""
+    def inject_light(self, stage, rsm_rho=None, rsm_mu=None) -> None:
+        """This light's delta into the atlas (its RSMs are in place; by default
+        ``self.rsm_rho`` and ``self.rsm_mu``, or another pair no larger)."""
         first_object_id = len(self.real) + 1 if self.split_object_vpls else None
+        rsm_rho = self.rsm_rho if rsm_rho is None else rsm_rho
+        rsm_mu = self.rsm_mu if rsm_mu is None else rsm_mu
         with stage("inject"):
-            self.compact_pass.run(rsm_rho=self.rsm_rho, rsm_mu=self.rsm_mu, texel_list=self.texel_list)
-            self.inject_pass.run(rsm_rho=self.rsm_rho, rsm_mu=self.rsm_mu, texel_list=self.texel_list,
+            self.compact_pass.run(rsm_rho=rsm_rho, rsm_mu=rsm_mu, texel_list=self.texel_list)
+            self.inject_pass.run(rsm_rho=rsm_rho, rsm_mu=rsm_mu, texel_list=self.texel_list,
                                  grid=self.grid, settings=self.scene.settings, atlas=self.atlas,
                                  first_object_id=first_object_id)
 

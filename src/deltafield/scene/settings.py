@@ -86,12 +86,12 @@ class Settings:
     environment_lights: int = setting(
         16, "the methods that need point lights (all but `dvct`) get the environment light median-cut into this "
         "many directional lights, each with its own shadow maps", ge=1, le=4096)
-    dvct_object_opacity: Literal["extinction", "coverage"] = setting(
-        "extinction", "how `dvct`'s cones read O's cells (filled inside, docs/radiometry.md): `extinction` averages "
-        "the extinction over a cone's footprint (a wall keeps its optical depth at every level, but a footprint O "
-        "only partly covers is over-darkened); `coverage` lets a footprint through by the share O leaves open. "
-        "Measured: extinction is closer on the light-lit examples, coverage on the probe-lit scene "
-        "(docs/evaluation.md)")
+    dvct_object_opacity: Literal["coverage", "extinction"] = setting(
+        "coverage", "how `dvct`'s cones read O's cells (filled inside): `coverage` lets a footprint through by the "
+        "share O leaves open, which holds for a solid O (an opaque ball under a sky: 1.1-1.3x the blocked "
+        "irradiance, tests/test_environment.py) but lets a one-cell-thin O leak; `extinction` averages O's "
+        "extinction over the footprint, which keeps a thin sheet opaque but over-darkens a solid O 1.7-3.9x. "
+        "docs/evaluation.md measures both on every scene")
     light_registration: Literal["off", "scale", "scale_and_white_balance"] = setting(
         "off", "scale (and white-balance) the lights so that the render of the real scene matches the photo in "
         "a least-squares sense (needs a background image; reported in `timings.json`)", common=True)
@@ -133,10 +133,11 @@ def settings_model():
         if f.name == "method":
             kind = Literal[method_names()]
         bounds = {k: meta[k] for k in ("ge", "gt", "le") if meta[k] is not None}
-        if kind is int:
+        # Strict numbers and flags: "2.0" or true is not a number, 1 not a flag (an int is a float).
+        if kind is int or kind is bool:
             constraint = Field(strict=True, **bounds)
         elif kind is float:
-            constraint = Field(allow_inf_nan=False, **bounds)
+            constraint = Field(strict=True, allow_inf_nan=False, **bounds)
         else:
             constraint = Field()
         fields[f.name] = (Annotated[kind, constraint], f.default)

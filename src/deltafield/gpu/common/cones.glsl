@@ -47,15 +47,17 @@ vec3 emission(sampler3D r, sampler3D g, sampler3D b, vec3 uvw, float lod, vec3 t
                 dot(textureLod(b, uvw, lod).yzw, toward)) / SH_COS1;
 }
 
-// The delta's indirect irradiance at a receiver (x, n): E_rho - E_mu on real
-// surfaces, E_rho on O's.
-vec3 cone_delta_irradiance(vec3 x, vec3 n, bool object_receiver) {
+// Irradiance at a receiver (x, n) in rho and in mu: the emission volumes' light
+// and the environment's, through the extinction of each (O's cells left out on
+// O's own receivers).
+void cone_trace_pair(vec3 x, vec3 n, bool object_receiver, out vec3 e_rho, out vec3 e_mu) {
     float s = u_cell_size_m;
     float n_cells = float(u_lpv_resolution);
     float inv_volume = 1.0 / (s * s * s);
     float sqrt_omega = sqrt(u_cone_solid_angle);
     mat3 frame = tangent_frame(n);
-    vec3 e_rho = vec3(0.0), e_mu = vec3(0.0);
+    e_rho = vec3(0.0);
+    e_mu = vec3(0.0);
     for (int k = 0; k < u_cone_count; ++k) {
         vec3 d = frame * u_cones[k].xyz;
         vec3 toward = -d;
@@ -97,5 +99,12 @@ vec3 cone_delta_irradiance(vec3 x, vec3 n, bool object_receiver) {
         e_rho += u_cones[k].w * l_rho;
         e_mu += u_cones[k].w * l_mu;
     }
+}
+
+// The delta's indirect irradiance at a receiver (x, n): E_rho - E_mu on real
+// surfaces, E_rho on O's.
+vec3 cone_delta_irradiance(vec3 x, vec3 n, bool object_receiver) {
+    vec3 e_rho, e_mu;
+    cone_trace_pair(x, n, object_receiver, e_rho, e_mu);
     return object_receiver ? e_rho : e_rho - e_mu;
 }

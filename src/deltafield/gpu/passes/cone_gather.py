@@ -81,7 +81,7 @@ class ConeGatherPass(RenderPass):
                              scale)
 
     def run(self, *, gbuffer, grid, volumes, targets: GatherTargets, cone_count: int, start_cells: float,
-            object_opacity: str = "extinction") -> None:
+            object_opacity: str) -> None:
         prog, vao, up, up_vao = self._programs(object_opacity)
         targets.alone.clear(0.0, 0.0, 0.0, 0.0)
         samplers = {"u_pos_id": gbuffer.pos_id, "u_normal": gbuffer.normal, "u_albedo": gbuffer.albedo}
@@ -91,7 +91,7 @@ class ConeGatherPass(RenderPass):
                                ("u_object", volumes.object.textures[0])):
             samplers.update({f"{prefix}_{ch}": tex for ch, tex in zip("rgb", triple)})
         bind_textures(prog, samplers)
-        self._cone_uniforms(prog, grid, cone_count, start_cells)
+        self.cone_uniforms(prog, grid, cone_count, start_cells)
         prog["u_scale"].value = targets.scale
         prog["u_gbuffer_size"].value = gbuffer.size
         if targets.scale == 1:
@@ -99,13 +99,13 @@ class ConeGatherPass(RenderPass):
             return
         self._draw(targets.low_fbo, targets.low.size, vao, blend=False)
         bind_textures(up, dict(samplers, u_gather=targets.low))
-        self._cone_uniforms(up, grid, cone_count, start_cells)
+        self.cone_uniforms(up, grid, cone_count, start_cells)
         up["u_scale"].value = targets.scale
         up["u_gbuffer_size"].value = gbuffer.size
         self._draw(targets.into_direct, gbuffer.size, up_vao, blend=True)
 
     @staticmethod
-    def _cone_uniforms(prog, grid, cone_count: int, start_cells: float) -> None:
+    def cone_uniforms(prog, grid, cone_count: int, start_cells: float) -> None:
         grid.set_uniforms(prog)
         table, omega = _cone_table(cone_count)
         prog["u_cones"].write(table)
