@@ -5,7 +5,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
     missing=""
-    for pkg in libegl1 libgl1 libgl1-mesa-dri libegl-mesa0 libllvm19; do
+    # chromium: the viewer's browser tests (tests/test_viewer.py) drive it headless.
+    for pkg in libegl1 libgl1 libgl1-mesa-dri libegl-mesa0 libllvm19 chromium; do
         dpkg -s "$pkg" >/dev/null 2>&1 || missing="$missing $pkg"
     done
     if [ -n "$missing" ]; then
@@ -18,4 +19,4 @@ if [ ! -x .venv/bin/python ]; then
 fi
 . .venv/bin/activate
 python -m pip install -q --upgrade pip
-python -m pip install -q -e '.[test,reference]'
+python -m pip install -q -e '.[test,reference,viewer]'

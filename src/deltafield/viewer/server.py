@@ -1,0 +1,395 @@
+"""The page: a viser server (GUI controls, O's transform gizmo, the composite as
+the background image) in front of a :class:`~.core.ViewerCore`.
+
+Threads: viser's (the websocket's event loop and its callback pool) only change
+the document, through the core, under its lock; one render thread owns the GL
+context and does every render, as the jobs it is woken for: a change (the
+preview while the user drags when the full update is slow, the full frame when
+they have let go for ``SETTLE_S``), a panel switch, a screenshot.
+
+Everything the page sends is checked by the scene schema (``document.py``); a
+value refused is a line in the page ("Rejected: ...") and a notification, and
+the server goes on with the last accepted scene. The page names no file: saving
+and screenshots take a name and write under the output folder.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+import socket
+import sys
+import threading
+import time
+import traceback
+
+import numpy as np
+
+from ..errors import InputError
+from ..methods import method_names
+from ..methods.registry import methods_using
+from ..scene.settings import choices, declarations
+from .core import PANELS, ViewerCore
+from .document import Placement, towards_light
+from .framing import camera_pose, framing, padded
+
+# After the last change, the user has let go once this long has passed (a slider
+# sends no release; the gizmo does, and its release counts at once).
+SETTLE_S = 0.3
+JPEG_QUALITY = 90
+# Settings the page offers, each shown while the method reads it.
+SETTINGS_SHOWN = ("lpv_resolution", "propagation_steps", "rsm_resolution", "dvct_cones", "dir_vpls")
+
+
+def check_port(host: str, port: int) -> None:
+    """Refuse a port another program holds (viser itself would quietly take the next one)."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        # As the server binds it: a port that only lingers in TIME_WAIT is free.
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind((host, port))
+        except socket.gaierror as exc:
+            raise InputError(f"--host {host}: not an address to listen on ({exc.strerror})") from None
+        except OSError as exc:
+            raise InputError(f"--port {port}: {host}:{port} is in use or not allowed ({exc.strerror}); "
+                             "pick another with --port") from None
+
+
+def yaw_deg(wxyz) -> float:
+    """The turn about +y of a rotation (degrees; positive turns +z towards +x)."""
+    w, x, y, z = (float(c) for c in wxyz)
+    # Row 0 and row 2 of the rotation matrix, third column: (sin yaw, cos yaw) for a turn about y.
+    return math.degrees(math.atan2(2.0 * (x * z + w * y), 1.0 - 2.0 * (x * x + y * y)))
+
+
+def _quiet():
+    """viser prints (through rich) a banner and a goodbye, which the command's own
+    lines replace: silenced while it starts and stops, and sent to stderr, not
+    stdout, should the goodbye come late."""
+    import rich
+
+    rich.reconfigure(stderr=True)
+    return contextlib.redirect_stderr(io.StringIO())
+
+
+def _code(message: str) -> str:
+    return "`" + message.replace("`", "'") + "`"
+
+
+class ViewerServer:
+    """``start()`` renders the first frame, then serves the page; ``stop()``."""
+
+    def __init__(self, core: ViewerCore, host: str = "127.0.0.1", port: int = 8080):
+        self.core, self.host, self.port = core, host, port
+        self.viser = None
+        self._cond = threading.Condition()
+        self._jobs: list = []
+        self._stopping = False
+        self._held = 0  # gizmos being dragged
+        self._let_go_s = 0.0  # time.monotonic() when a gizmo was last let go
+        self._woken = False  # a change or a job came since the render thread last looked
+        self._ready = threading.Event()
+        self._failure: BaseException | None = None
+        self._serving = False  # the page's controls exist
+        self._image = None  # (uint8 panel image, the camera it was rendered with)
+        self._client_fov: dict[int, float] = {}
+        self._thread = threading.Thread(target=self._loop, name="deltafield-render", daemon=True)
+        core.listeners.append(self._wake)
+
+    # -- life ---------------------------------------------------------------------
+    def start(self) -> None:
+        if self.port:
+            check_port(self.host, self.port)
+        self._thread.start()
+        self._ready.wait()
+        if self._failure is not None:
+            raise self._failure
+        import viser
+
+        with _quiet():
+            self.viser = viser.ViserServer(host=self.host, port=self.port, label="deltafield", verbose=False)
+        if self.port and self.viser.get_port() != self.port:  # taken between the check and the bind
+            self.stop()
+            raise InputError(f"--port {self.port}: {self.host}:{self.port} is in use; pick another with --port")
+        self.port = self.viser.get_port()
+        self.viser.scene.set_up_direction("+y")
+        self.viser.scene.world_axes.visible = False
+        self._build_gui()
+        self.viser.on_client_connect(self._connected)
+        self._serving = True
+        self.run_on_render_thread(lambda: self._publish(self.core.shown))
+
+    @property
+    def url(self) -> str:
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"http://{host}:{self.port}/"
+
+    def stop(self) -> None:
+        if self.viser is not None:
+            with _quiet():
+                self.viser.stop()
+        with self._cond:
+            self._stopping = True
+            self._cond.notify_all()
+        if self._thread.is_alive():
+            self._thread.join(timeout=30)
+
+    def _wake(self) -> None:
+        with self._cond:
+            self._woken = True
+            self._cond.notify_all()
+
+    def run_on_render_thread(self, job) -> None:
+        with self._cond:
+            self._jobs.append(job)
+            self._woken = True
+            self._cond.notify_all()
+
+    # -- the render thread ------------------------------------------------------------
+    def _loop(self) -> None:
+        try:
+            self.core.render(preview=False)
+        except BaseException as exc:  # reported by start(), on the caller's thread
+            self._failure = exc
+            self._ready.set()
+            self.core.release()
+            return
+        self._ready.set()
+        timeout = None
+        while True:
+            with self._cond:
+                if not self._stopping and not self._woken:  # (a change made while rendering is not lost)
+                    self._cond.wait(timeout)
+                if self._stopping:
+                    break
+                jobs, self._jobs, self._woken = self._jobs, [], False
+            try:
+                for job in jobs:
+                    job()
+                timeout = self._render_due()
+            except InputError as exc:
+                self._say(f"Rejected: {_code(str(exc))}")
+                timeout = None
+            except Exception as exc:  # a bug: say so, keep serving the last good frame
+                traceback.print_exc(file=sys.stderr)
+                self._say(f"Render failed: {_code(f'{type(exc).__name__}: {exc}')}")
+                timeout = None
+        self.core.release()
+
+    def _render_due(self) -> float | None:
+        """Render what is due; the seconds until the loop should look again (None: when woken)."""
+        since_change = time.monotonic() - self.core.last_change_s
+        # A control changed within SETTLE_S (sliders send no release), unless that was a
+        # gizmo that has since been let go.
+        interacting = self._held > 0 or (since_change < SETTLE_S and self._let_go_s < self.core.last_change_s)
+        frame = self.core.render(preview=interacting and self.core.wants_preview())
+        if frame is not None:
+            self._publish(frame)
+        if self._held > 0:
+            return SETTLE_S
+        return SETTLE_S - since_change + 0.01 if interacting else None
+
+    def _publish(self, frame) -> None:
+        if frame is None or not self._serving:
+            return
+        self._image = (self.core.panel_image(frame), frame.camera)
+        for client in list(self.viser.get_clients().values()):
+            self._send_image(client)
+        stages = " · ".join(f"{name} {ms:.1f}" for name, ms in frame.stages_ms.items())
+        w, h = frame.composite.shape[1], frame.composite.shape[0]
+        self.status.content = (f"**{'preview' if frame.preview else 'full'}** {w}×{h} · frame #{frame.number}  \n"
+                               f"GPU ms: {stages} (total {sum(frame.stages_ms.values()):.1f})  \n"
+                               f"update {frame.update_ms:.0f} ms (set-up after a change included)")
+
+    def _send_image(self, client) -> None:
+        if self._image is None:
+            return
+        image, camera = self._image
+        cam = client.camera
+        f = framing(camera, image.shape[1], image.shape[0], cam.image_width, cam.image_height)
+        client.scene.set_background_image(padded(image, f), format="jpeg", jpeg_quality=JPEG_QUALITY)
+        if self._client_fov.get(client.client_id) != f.fov_y_rad:
+            self._client_fov[client.client_id] = f.fov_y_rad
+            cam.fov = f.fov_y_rad
+
+    # -- clients: the camera is the photo's --------------------------------------------
+    def _connected(self, client) -> None:
+        client.camera.near, client.camera.far = 0.01, 1000.0
+        self._lock_camera(client.camera)
+        client.camera.on_update(self._camera_message)
+        self._send_image(client)
+
+    def _lock_camera(self, cam) -> None:
+        position, look_at, up = camera_pose(self.core.document.loaded.camera)
+        cam.position = position
+        cam.look_at = look_at
+        cam.up_direction = up
+
+    def _camera_message(self, cam) -> None:
+        """The browser moved its camera (orbit, zoom) or its canvas changed size:
+        put the photo's camera back; re-frame the image for the canvas."""
+        position, look_at, _ = camera_pose(self.core.document.loaded.camera)
+        if not (np.allclose(cam.position, position, atol=1e-6) and np.allclose(cam.look_at, look_at, atol=1e-6)):
+            self._lock_camera(cam)
+        if self._image is not None:
+            image, camera = self._image
+            f = framing(camera, image.shape[1], image.shape[0], cam.image_width, cam.image_height)
+            if self._client_fov.get(cam.client.client_id) != f.fov_y_rad:
+                self._send_image(cam.client)
+
+    # -- the controls -----------------------------------------------------------------
+    def _say(self, markdown: str) -> None:
+        if self._serving:
+            self.message.content = markdown
+
+    def _guarded(self, change):
+        """A control's callback: the change through the core; a refusal said in the page."""
+        def callback(event):
+            if event.client is None:  # the server set the value itself
+                return
+            try:
+                if change():
+                    self._say("")
+            except InputError as exc:
+                self._say(f"Rejected: {_code(str(exc))}")
+                event.client.add_notification("Rejected", str(exc), color="red", auto_close_seconds=8.0)
+        return callback
+
+    def _build_gui(self) -> None:
+        gui, core, doc = self.viser.gui, self.core, self.core.document
+        with gui.add_folder("View"):
+            self.panel = gui.add_dropdown("panel", tuple(PANELS), initial_value="full")
+            self.status = gui.add_markdown("")
+            self.message = gui.add_markdown("")
+        self.panel.on_update(self._guarded(self._panel_changed))
+        self._add_object_controls()
+        with gui.add_folder("Lights"):
+            for i, spec in enumerate(doc.light_specs):
+                self._add_light_controls(i, spec, f"{i + 1}: " if len(doc.light_specs) > 1 else "")
+        self._add_settings_controls()
+        with gui.add_folder("Files"):
+            self.name = gui.add_text("name", "scene", hint="a name, not a path: letters, digits, _ and -")
+            save = gui.add_button("save scene")
+            shot = gui.add_button("screenshot")
+            gui.add_markdown(f"into {_code(str(core.out_dir))}: NAME.toml, NAME/ (render's files)")
+        save.on_click(self._guarded(lambda: self._said(f"saved {_code(str(core.save(self.name.value)))}")))
+        shot.on_click(self._guarded(self._screenshot))
+
+    def _said(self, markdown: str) -> bool:
+        self._say(markdown)
+        return False  # keeps the line just said
+
+    def _panel_changed(self) -> bool:
+        self.core.set_panel(self.panel.value)
+        self.run_on_render_thread(lambda: self._publish(self.core.shown))
+        return True
+
+    def _screenshot(self) -> bool:
+        name = self.name.value
+
+        def job():
+            try:
+                folder = self.core.screenshot(name)
+            except InputError as exc:
+                self._say(f"Rejected: {_code(str(exc))}")
+                return
+            self._publish(self.core.shown)
+            self._say(f"wrote {_code(str(folder))}")
+        self.run_on_render_thread(job)
+        return False
+
+    def _add_object_controls(self) -> None:
+        gui, doc = self.viser.gui, self.core.document
+        if not doc.synthetic:
+            return
+        with gui.add_folder("Object"):
+            gui.add_markdown("Drag the gizmo: arrows and square move O over the ground, the ring turns it.")
+            for i, mesh in enumerate(doc.synthetic):
+                lo, hi = mesh.bounds_world()
+                pivot = doc.pivots[i]
+                gizmo = self.viser.scene.add_transform_controls(
+                    f"/object_{i}", scale=max(1.5 * float(np.max(hi - lo)), 0.05), active_axes=(True, False, True),
+                    depth_test=False, position=tuple(float(c) for c in pivot))
+                scale = gui.add_slider(f"{mesh.name} scale", 0.1, 5.0, 0.01, 1.0)
+                self._wire_object(i, gizmo, scale)
+
+    def _wire_object(self, index: int, gizmo, scale) -> None:
+        def placement() -> Placement:
+            x, _, z = (float(c) for c in gizmo.position)
+            return Placement(x, z, yaw_deg(gizmo.wxyz), float(scale.value))
+
+        async def moved(event) -> None:
+            # async: run in order on viser's event loop, so that "end" comes last.
+            if event.phase == "start":
+                self._held += 1
+            try:
+                if self.core.move_object(index, placement()):
+                    self._say("")
+            except InputError as exc:
+                self._say(f"Rejected: {_code(str(exc))}")
+            if event.phase == "end":
+                self._held = max(0, self._held - 1)
+                self._let_go_s = time.monotonic()
+                self._wake()
+        gizmo.on_update(moved)
+        scale.on_update(self._guarded(lambda: self.core.move_object(index, placement())))
+
+    def _add_light_controls(self, index: int, spec: dict, prefix: str) -> None:
+        gui, core = self.viser.gui, self.core
+        if spec["type"] in ("directional", "spot"):
+            azimuth, elevation = towards_light(spec["direction"])
+            key, unit = ("irradiance", "W/m²") if spec["type"] == "directional" else ("intensity", "W/sr")
+            az = gui.add_slider(f"{prefix}azimuth °", -180.0, 180.0, 1.0, round(azimuth, 3),
+                                hint="towards the light, from +z towards +x")
+            el = gui.add_slider(f"{prefix}elevation °", -90.0, 90.0, 1.0, round(elevation, 3),
+                                hint="towards the light, above the ground plane")
+            power = gui.add_number(f"{prefix}{key} {unit}", float(max(spec[key])), step=0.1,
+                                   hint="its brightest channel; the colour is kept")
+            az.on_update(self._guarded(lambda: core.set_light(index, azimuth_deg=az.value)))
+            el.on_update(self._guarded(lambda: core.set_light(index, elevation_deg=el.value)))
+            power.on_update(self._guarded(lambda: core.set_light(index, intensity=power.value)))
+            return
+        turn = gui.add_slider(f"{prefix}{spec['type']} rotation °", -180.0, 180.0, 1.0,
+                              float(spec.get("rotate_deg", 0.0)), hint="about +y; +z towards +x")
+        turn.on_update(self._guarded(lambda: core.set_light(index, rotate_deg=turn.value)))
+        if spec["type"] == "environment":
+            scale = gui.add_number(f"{prefix}environment scale", float(spec.get("scale", 1.0)), step=0.1)
+            scale.on_update(self._guarded(lambda: core.set_light(index, scale=scale.value)))
+
+    def _add_settings_controls(self) -> None:
+        gui, core = self.viser.gui, self.core
+        settings = core.document.settings
+        kinds = {f.name: kind for f, _, kind in declarations()}
+        with gui.add_folder("Settings"):
+            method = gui.add_dropdown("method", method_names(), initial_value=settings.method)
+            controls = {}
+            for name in SETTINGS_SHOWN:
+                value = getattr(settings, name)
+                options = choices(kinds[name])
+                if options:
+                    controls[name] = gui.add_dropdown(name, tuple(str(c) for c in options), initial_value=str(value))
+                else:
+                    controls[name] = gui.add_number(name, value, step=1)
+
+        def show() -> None:
+            for name, control in controls.items():
+                control.visible = core.document.settings.method in methods_using(name)
+
+        def method_changed() -> bool:
+            changed = core.set_settings(method=method.value)
+            show()
+            return changed
+        method.on_update(self._guarded(method_changed))
+        for name, control in controls.items():
+            control.on_update(self._guarded(lambda name=name, control=control: core.set_settings(
+                **{name: _as_number(control.value)})))
+        show()
+
+
+def _as_number(value):
+    """A dropdown's text as the number it shows (the schema checks the result)."""
+    if isinstance(value, str) and value.lstrip("-").isdigit():
+        return int(value)
+    return value
