@@ -19,6 +19,7 @@ from deltafield.capture.marker import (
     pose_from_marker,
     project_points,
 )
+from deltafield.capture.marker.simulate import look_at, render_marker_photo
 from deltafield.errors import InputError
 from helpers import DESK_DATA, needs_shared, run_command
 
@@ -31,102 +32,10 @@ needs_desk = needs_shared("data/desk/real_static_scene.png")
 # barrel) lens distortion.
 DESK_K = np.array([[657.46697944293521, 0.0, 319.5], [0.0, 657.46697944293521, 239.5], [0.0, 0.0, 1.0]])
 DESK_DIST = np.array([-0.41802327176423804, 0.50715244063187526, 0.0, 0.0, -0.57843597214487474])
-IMAGE_SIZE = (640, 480)
 
 
 # --------------------------------------------------------------------------
-# Synthetic photos
-
-
-def look_at(camera_centre_m, target_m, roll_deg: float = 0.0) -> np.ndarray:
-    """world_to_camera (OpenCV axes) of a camera at ``camera_centre_m`` looking at ``target_m``, world +y up."""
-    centre = np.asarray(camera_centre_m, dtype=np.float64)
-    forward = np.asarray(target_m, dtype=np.float64) - centre
-    forward /= np.linalg.norm(forward)
-    down = np.array([0.0, -1.0, 0.0]) - forward * np.dot([0.0, -1.0, 0.0], forward)
-    down /= np.linalg.norm(down)
-    right = np.cross(down, forward)
-    rotation = np.stack([right, down, forward])
-    roll = math.radians(roll_deg)
-    about_axis = np.array([[math.cos(roll), -math.sin(roll), 0], [math.sin(roll), math.cos(roll), 0], [0, 0, 1]])
-    rotation = about_axis @ rotation
-    w2c = np.eye(4)
-    w2c[:3, :3] = rotation
-    w2c[:3, 3] = -rotation @ centre
-    return w2c
-
-
-def desk_texture(marker_img: np.ndarray, marker_size_m: float, desk_size_m: float, px_per_m: float, rng) -> np.ndarray:
-    """A grey desk top with a printed marker (white paper margin) at its centre and a dark distractor box."""
-    side = int(round(desk_size_m * px_per_m))
-    yy, xx = np.mgrid[0:side, 0:side] / side
-    desk = 150 + 40 * xx + 25 * yy + rng.normal(0, 3, (side, side))  # uneven light, a little grain
-    marker_px = int(round(marker_size_m * px_per_m))
-    paper_px = int(round(marker_px * 1.4))
-    c = side // 2
-    desk[c - paper_px // 2 : c - paper_px // 2 + paper_px, c - paper_px // 2 : c - paper_px // 2 + paper_px] = 235
-    scaled = cv2.resize(marker_img, (marker_px, marker_px), interpolation=cv2.INTER_NEAREST).astype(np.float64)
-    desk[c - marker_px // 2 : c - marker_px // 2 + marker_px, c - marker_px // 2 : c - marker_px // 2 + marker_px] = (
-        20 + scaled * (225 / 255.0)
-    )
-    # A dark square with no pattern beside the paper: a quad the detector must reject.
-    d0, d1 = c + int(1.0 * marker_px), c + int(1.7 * marker_px)
-    desk[c - marker_px // 3 : c + marker_px // 3, d0:d1] = 30
-    return np.clip(desk, 0, 255).astype(np.float32)
-
-
-def render_marker_photo(
-    marker_img: np.ndarray,
-    marker_size_m: float,
-    world_to_camera: np.ndarray,
-    K: np.ndarray,
-    dist: np.ndarray,
-    *,
-    supersample: int = 2,
-    seed: int = 0,
-) -> np.ndarray:
-    """8-bit BGR photo of a desk (world y = 0) with the marker centred at the origin.
-
-    Every output pixel is traced back through the lens model (undistorted
-    exactly, by iteration) to the desk plane, at ``supersample``^2 points per
-    pixel, so edges are antialiased the way a sensor integrates them.
-    """
-    rng = np.random.default_rng(seed)
-    desk_size_m = 8.0 * marker_size_m
-    px_per_m = 2400.0 / desk_size_m
-    texture = desk_texture(marker_img, marker_size_m, desk_size_m, px_per_m, rng)
-    width, height = IMAGE_SIZE
-    s = supersample
-    u, v = np.meshgrid((np.arange(width * s) + 0.5) / s - 0.5, (np.arange(height * s) + 0.5) / s - 0.5)
-    pixels = np.stack([u.ravel(), v.ravel()], axis=1)
-    if np.any(dist):
-        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 60, 1e-14)
-        src = pixels.reshape(-1, 1, 2)
-        if hasattr(cv2, "undistortPointsIter"):
-            norm = cv2.undistortPointsIter(src, K, dist, None, None, criteria).reshape(-1, 2)
-        else:
-            norm = cv2.undistortPoints(src, K, dist, criteria=criteria).reshape(-1, 2)
-    else:
-        norm = (pixels - K[:2, 2]) / [K[0, 0], K[1, 1]]
-    # Ray through each pixel, in world coordinates, meets the plane y = 0.
-    rotation, t = world_to_camera[:3, :3], world_to_camera[:3, 3]
-    centre = -rotation.T @ t
-    rays = np.concatenate([norm, np.ones((len(norm), 1))], axis=1) @ rotation  # R^T d, row-wise
-    with np.errstate(divide="ignore", invalid="ignore"):
-        reach = -centre[1] / rays[:, 1]
-    hit = centre[None, :] + reach[:, None] * rays
-    map_x = ((hit[:, 0] + desk_size_m / 2) * px_per_m - 0.5).astype(np.float32)
-    map_y = ((hit[:, 2] + desk_size_m / 2) * px_per_m - 0.5).astype(np.float32)
-    behind = ~(reach > 0)
-    map_x[behind] = -1e6  # the wall above the horizon: border colour
-    fine = cv2.remap(
-        texture, map_x.reshape(height * s, width * s), map_y.reshape(height * s, width * s),
-        cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=200.0,
-    )
-    image = cv2.resize(fine, (width, height), interpolation=cv2.INTER_AREA)
-    image = cv2.GaussianBlur(image, (0, 0), 0.6) + rng.normal(0, 2.0, image.shape)
-    grey = np.clip(np.round(image), 0, 255).astype(np.uint8)
-    return cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
+# Synthetic photos: deltafield.capture.marker.simulate (look_at, render_marker_photo)
 
 
 def rotation_error_deg(a: np.ndarray, b: np.ndarray) -> float:
@@ -232,9 +141,10 @@ def test_aruco_pose_recovered_from_synthetic_photo():
 @needs_desk
 def test_real_desk_photo_puts_the_marker_on_the_desk():
     size_m = 0.1
-    result = pose_from_marker(DESK_PHOTO, DESK_CALIBRATION, DESK_PATTERN, size_m)
+    # The photo is already undistorted (docs/desk.md, "Lens distortion"): the camera matrix only.
+    result = pose_from_marker(DESK_PHOTO, (DESK_K, np.zeros(5)), DESK_PATTERN, size_m)
     assert result.bit_errors == 0
-    assert result.reprojection_error_px < 1.0
+    assert result.reprojection_error_px < 0.8
     # The two IPPE poses are told apart clearly (not a near-frontal view).
     assert result.ippe_errors_px[1] > 3 * result.ippe_errors_px[0]
     # The black square sits in the lower middle of the photo (about u 220..317, v 311..373).
@@ -272,9 +182,10 @@ def test_desk_pattern_is_read_from_its_image():
 @needs_desk
 def test_track_command_writes_pose_and_overlay(tmp_path):
     out = tmp_path / "track"
-    assert run_command("track", DESK_PHOTO, "--camera", DESK_CALIBRATION, "--marker", DESK_PATTERN, "--size", "0.1",
-                       "--out", out) == 0
+    assert run_command("track", DESK_PHOTO, "--camera", DESK_CALIBRATION, "--undistorted", "--marker", DESK_PATTERN,
+                       "--size", "10cm", "--out", out) == 0
     pose = json.loads((out / "pose.json").read_text())
+    assert pose["distortion"] == [0.0] * 5 and pose["camera_height_m"] == pytest.approx(0.500, abs=0.002)
     w2c = np.array(pose["world_to_camera"])
     assert w2c.shape == (4, 4)
     assert np.allclose(w2c[:3, :3] @ w2c[:3, :3].T, np.eye(3), atol=1e-9)

@@ -208,8 +208,11 @@ def test_lights_sum_to_total_and_are_deterministic():
         assert np.array_equal(la.direction_world, lb.direction_world)
         assert np.array_equal(la.irradiance_w_m2, lb.irradiance_w_m2)
     assert np.array_equal(a.labels, b.labels)
-    lum = [float(lt.irradiance_w_m2 @ [0.2126, 0.7152, 0.0722]) for lt in a.lights]
-    assert lum == sorted(lum, reverse=True)
+    # Listed by mean radiance (energy / solid angle), highest first: the 500 W/(m^2 sr) spot leads.
+    lum = np.array([float(lt.irradiance_w_m2 @ [0.2126, 0.7152, 0.0722]) for lt in a.lights])
+    assert np.allclose(a.mean_radiance_w_m2_sr, lum / a.solid_angle_sr, rtol=1e-9)
+    assert list(a.mean_radiance_w_m2_sr) == sorted(a.mean_radiance_w_m2_sr, reverse=True)
+    assert a.mean_radiance_w_m2_sr[0] > 100.0 and np.isclose(a.energy_share.sum(), 1.0)
     assert np.allclose([np.linalg.norm(lt.direction_world) for lt in a.lights], 1.0)
 
 

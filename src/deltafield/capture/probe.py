@@ -21,7 +21,10 @@ light probe sampling"); each region becomes one :class:`DirectionalLight`:
 * the light's ``irradiance_w_m2`` is the region's sum of L_rgb x dOmega (W/m^2), its
   ``direction_world`` is minus the region's energy centroid direction (lights travel from
   the probe region into the scene). The lights' irradiance sums to the probe's total
-  (up to float64 rounding).
+  (up to float64 rounding);
+* the lights are listed by the region's mean radiance (luminance, energy / solid angle),
+  highest first: the regions hold about equal energy, so the compact region of a sun or a
+  lamp comes first and light 0 is the dominant source.
 
 Note: one directional light stands for a whole region, so a receiver's cosine factor is
 evaluated at the centroid only. For a region of angular radius a this overestimates
@@ -56,12 +59,14 @@ RADIOMETRIC_SUFFIXES = (".hdr", ".pic", ".exr")
 class ProbeLights:
     """Lights sampled from a probe, with what is needed to explain them."""
 
-    lights: list[DirectionalLight]  # brightest (luminance) first
+    lights: list[DirectionalLight]  # highest mean radiance (luminance) first: light 0 is the dominant source
     mapping: ProbeMapping
     min_elevation_deg: float
     labels: np.ndarray  # (H, W) int32: index of the light whose region holds the pixel, -1 = ignored
     solid_angle_sr: np.ndarray  # (K,) solid angle of each light's region
     pixel_count: np.ndarray  # (K,) used pixels in each region
+    mean_radiance_w_m2_sr: np.ndarray  # (K,) luminance radiance averaged over each region (its energy / solid angle)
+    energy_share: np.ndarray  # (K,) each region's fraction of the probe's energy (luminance x solid angle)
     total_w_m2: np.ndarray  # (3,) sum of L_rgb dOmega over every used pixel
     geometry: PixelGeometry
     source: str
@@ -179,6 +184,10 @@ def sample_probe(
         raise InputError(f"{source}: min_elevation_deg: no pixel of the probe is above {min_elev:g} degrees")
 
     regions = _median_cut(energy, omega, geom.step_x_rad, geom.step_y_rad, n_lights)
+    # Every region holds about the same energy (that is what median cut does), so
+    # listing by energy would be arbitrary: list by mean radiance, the sun's small
+    # region before the sky's large ones, so that light 0 is the dominant source.
+    regions.sort(key=lambda reg: (-(reg.energy / reg.omega if reg.omega > 0.0 else 0.0), -reg.energy, reg.order))
     if len(regions) < n_lights:
         warnings.warn(
             f"{source}: lights: only {len(regions)} regions could be made (asked for {n_lights}): "
@@ -206,6 +215,7 @@ def sample_probe(
         out_lights.append(DirectionalLight(direction_world=-towards_light, irradiance_w_m2=irradiance))
         solid.append(float(omega[window].sum()))
         count.append(int(used.sum()))
+    total_energy = sum(reg.energy for reg in regions)
     return ProbeLights(
         lights=out_lights,
         mapping=mapping,
@@ -213,6 +223,8 @@ def sample_probe(
         labels=labels,
         solid_angle_sr=np.array(solid),
         pixel_count=np.array(count),
+        mean_radiance_w_m2_sr=np.array([reg.energy / reg.omega if reg.omega > 0.0 else 0.0 for reg in regions]),
+        energy_share=np.array([reg.energy / total_energy if total_energy > 0.0 else 0.0 for reg in regions]),
         total_w_m2=flux_rgb.reshape(-1, 3).sum(axis=0),
         geometry=geom,
         source=source,
@@ -233,7 +245,7 @@ class _Region:
 def _median_cut(energy, omega, step_x, step_y, n_regions: int) -> list[_Region]:
     """Greedy median cut: split the region of largest energy until there are n_regions.
 
-    Returns the regions brightest first (ties: creation order).
+    Returns the regions largest energy first (ties: creation order).
     """
     used = omega > 0.0
     counter = itertools.count()
@@ -332,11 +344,6 @@ def sample_probe_file(
     _check_min_elevation(min_elevation_deg, model, source)
     image = read_probe_image(path)
     h, w = image.shape[:2]
-    if model != "latlong" and w == 2 * h:
-        warnings.warn(
-            f"{source}: model: a 2:1 image read with the {model} fisheye model; is it a latlong panorama (model latlong)?",
-            stacklevel=2,
-        )
     mapping = probe_mapping_for(w, h, model, center, radius, camera_to_world, rotate_deg, mirror, calibration, source)
     return sample_probe(image, mapping, lights, min_elevation_deg, source), image
 
@@ -353,7 +360,7 @@ def lights_from_probe(
     min_elevation_deg: float | None = None,
     calibration=None,
 ) -> list[DirectionalLight]:
-    """Directional lights (brightest first) importance-sampled from a probe file.
+    """Directional lights (highest mean radiance first) importance-sampled from a probe file.
 
     ``model``: equidistant | equisolid | stereographic | orthographic | opencv | latlong.
     ``center`` (x, y) and ``radius`` (the 90-degree radius, px) of the image circle
@@ -379,7 +386,7 @@ def draw_regions(image: np.ndarray, result: ProbeLights, target_px: int = 1024) 
     """uint8 RGB picture: the probe tonemapped, region borders, and a dot per light.
 
     Ignored pixels are dimmed. Dots sit where each light comes from, their size growing
-    with the light's share of the energy; the brightest 16 are numbered (0 = brightest).
+    with the light's share of the energy; the first 16 are numbered (0 = highest radiance).
     """
     import cv2
 

@@ -18,11 +18,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
-import warnings
 
 import numpy as np
 
+from ..capture import notes
 from ..capture.fisheye import PROBE_MODELS
 from ..capture.probe import DEFAULT_LIGHTS, LUMINANCE_RGB, MAX_LIGHTS, ProbeLights, draw_regions, sample_probe_file
 from ..imageio import encode_png, write_files_atomically
@@ -32,8 +31,37 @@ FORMAT = "deltafield-probe-lights/1"
 
 HELP = "fisheye or lat-long HDR probe -> directional lights"
 
+DESCRIPTION = """\
+Cut an HDR light probe (a fisheye photo or a lat-long panorama) into K directional
+lights of about equal power (median cut), for a scene's [[lights]].
+
+World frame: the scene's (with a marker, the marker's: metres, right-handed, +y up out
+of the marker, see deltafield track --help). A fisheye probe looks straight up by
+default (image right = world +x, image down = world -z; --camera-to-world turns it); a
+lat-long panorama's left edge looks along -z, its centre column along +z, a quarter of
+its width along +x, its top row straight up.
+Light direction: each light's `direction` is the way its light travels, from the probe
+region into the scene (a sun at 30 degrees elevation in the +x sky: about
+(-0.87, -0.5, 0)); `elevation_deg` and `azimuth_deg_from_+z_toward_+x` say where it
+comes from. Lights are listed by mean radiance, highest first: light 0 is the dominant
+source (a sun, a lamp); its share of the probe's power is `energy_share`.
+"""
+
+EPILOG = """\
+examples:
+  deltafield probe sky.hdr --model latlong --lights 16 --out out/probe
+  deltafield probe fisheye.exr --model equisolid --center 511.5 511.5 --radius 500 --out out/probe
+
+lights.json holds the lights (type, direction, irradiance in W/m^2 as a scene's
+directional lights), the mapping used and the probe's total; probe_regions.png shows
+the regions. A 2:1 image needs --model latlong. See docs/probe.md.
+"""
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.description = DESCRIPTION
+    parser.epilog = EPILOG
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.add_argument("probe", metavar="PROBE", help="probe image: Radiance .hdr or OpenEXR (8-bit images are accepted with a warning)")
     parser.add_argument(
         "--model", default="equidistant", metavar="MODEL",
@@ -64,8 +92,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with notes.collected() as caught:
         result, image = sample_probe_file(
             args.probe,
             model=args.model,
@@ -79,15 +106,13 @@ def run(args: argparse.Namespace) -> int:
             calibration=args.calibration,
         )
         picture = draw_regions(image, result)
-    notes = [str(w.message) for w in caught]
-    for note in notes:
-        print(f"deltafield: warning: {note}", file=sys.stderr)
+    messages = notes.print_collected(caught)
 
     record = lights_record(result, args.lights)
     record["probe"] = str(args.probe)
     if args.calibration is not None:
         record["calibration"] = str(args.calibration)
-    record["warnings"] = notes
+    record["warnings"] = messages
     write_files_atomically(
         args.out,
         {
@@ -106,7 +131,8 @@ def run(args: argparse.Namespace) -> int:
 def lights_record(result: ProbeLights, lights_requested: int) -> dict:
     """The JSON of lights.json (less the file names)."""
     entries = []
-    for light, omega, count in zip(result.lights, result.solid_angle_sr, result.pixel_count):
+    for light, omega, count, radiance, share in zip(result.lights, result.solid_angle_sr, result.pixel_count,
+                                                    result.mean_radiance_w_m2_sr, result.energy_share):
         towards = -light.direction_world
         entries.append(
             {
@@ -118,6 +144,8 @@ def lights_record(result: ProbeLights, lights_requested: int) -> dict:
                 "azimuth_deg_from_+z_toward_+x": math.degrees(math.atan2(float(towards[0]), float(towards[2]))) % 360.0,
                 "solid_angle_sr": float(omega),
                 "pixels": int(count),
+                "mean_radiance_w_m2_sr": float(radiance),
+                "energy_share": float(share),
             }
         )
     return {
@@ -127,6 +155,7 @@ def lights_record(result: ProbeLights, lights_requested: int) -> dict:
         "lights_requested": int(lights_requested),
         "lights_made": len(result.lights),
         "method": "median cut (Debevec 2005) on luminance x solid angle; the largest-energy region is split next",
+        "order": "by mean_radiance_w_m2_sr (luminance), highest first: light 0 is the dominant source",
         "luminance_rgb_weights": LUMINANCE_RGB.tolist(),
         "total_w_m2": [float(x) for x in result.total_w_m2],
         "total_note": "sum over used pixels of L_rgb dOmega; equals the sum of the lights' irradiance",

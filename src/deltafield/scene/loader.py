@@ -13,7 +13,7 @@ from typing import Literal
 import numpy as np
 from pydantic import ValidationError
 
-from ..capture.calibration import read_calibration
+from ..capture.calibration import fit_intrinsics_to_image, read_camera_calibration
 from ..capture.marker import pose_from_marker
 from ..capture.probe import lights_from_probe
 from .environment import load_environment
@@ -159,7 +159,12 @@ def build_scene(spec: SceneSpec, base: Path, source: str) -> Scene:
 def _camera(spec: SceneSpec, resolve, source: str) -> Camera:
     c = spec.camera
     if c.calibration is not None:
-        k, dist = read_calibration(resolve(c.calibration))
+        calibration = read_camera_calibration(resolve(c.calibration))
+        # The camera matrix must be in pixels of camera.width x camera.height (the background's size).
+        k = fit_intrinsics_to_image(calibration.K, calibration.image_size, c.width, c.height,
+                                    calibration_name=calibration.source,
+                                    image_name=f"the camera ({source}: camera.width, camera.height)")
+        dist = calibration.distortion
     else:
         i = c.intrinsics
         k = intrinsic_matrix(i.fx, i.fy, i.cx, i.cy)
@@ -169,15 +174,17 @@ def _camera(spec: SceneSpec, resolve, source: str) -> Camera:
     if c.world_to_camera is not None:
         pose = rigid_pose(c.world_to_camera, f"{source}: camera.world_to_camera", _ROTATION_TOLERANCE)
     else:
-        pose = _pose_from_marker(c.from_marker, k, dist, resolve, source)
+        pose = _pose_from_marker(c.from_marker, k, dist, (c.width, c.height), resolve, source)
     return Camera(c.width, c.height, k, dist, pose)
 
 
-def _pose_from_marker(spec: FromMarkerSpec, k, dist, resolve, source: str) -> np.ndarray:
+def _pose_from_marker(spec: FromMarkerSpec, k, dist, size, resolve, source: str) -> np.ndarray:
     marker = spec.marker
     if not marker.upper().startswith("DICT_"):
         marker = str(resolve(marker))
-    result = pose_from_marker(resolve(spec.image), (k, dist), marker, spec.size_m)
+    # k is in pixels of the camera's size: a marker photo of another size gets it scaled or refused.
+    result = pose_from_marker(resolve(spec.image), (k, dist), marker, spec.size_m, calibration_image_size=size,
+                              calibration_name=f"{source}: camera")
     return np.asarray(result.world_to_camera, dtype=np.float64)
 
 

@@ -282,6 +282,14 @@ def make_mapping(
     if model == "opencv":
         return _make_opencv(camera_matrix, fisheye_distortion, common, source)
 
+    if center is None and radius is None and abs(width - 2 * height) <= 1:
+        # The default circle of a 2:1 image is its middle square: a lat-long panorama
+        # read that way gives lights that are all wrong, so refuse rather than guess.
+        raise InputError(
+            f"{source}: model: a {width}x{height} image (2:1, a lat-long panorama's shape) read with the {model} "
+            "fisheye model; for a panorama use model latlong (probe --model latlong), for a fisheye photo of "
+            "this shape give its image circle (center and radius)"
+        )
     cx, cy = ((width - 1) / 2.0, (height - 1) / 2.0) if center is None else _pair(center, "center", source)
     r90 = min(width, height) / 2.0 if radius is None else float(radius)
     if not math.isfinite(r90) or r90 <= 0.0:

@@ -15,8 +15,13 @@ import numpy as np
 from ...errors import InputError
 from .spec import ArucoMarker, MarkerSpec, PatternMarker, aruco_dictionary
 
-# A marker needs this many pixels per cell for its cells to be read reliably.
+# A marker needs this many pixels per cell for its cells to be read at all ...
 _MIN_CELL_PX = 2.5
+# ... and this many to be read reliably: a candidate with smaller cells that reads
+# wrong is reported as too small, not as a different pattern.
+_READABLE_CELL_PX = 4.0
+# Dark quadrilaterals with a side shorter than this are not looked at.
+_MIN_QUAD_SIDE_PX = 8.0
 # Sub-samples per cell side when reading a cell's brightness; they sit in the
 # middle of the cell so a slightly misplaced corner does not blur neighbours in.
 _CELL_SAMPLE_OFFSETS = (-0.25, 0.0, 0.25)
@@ -25,7 +30,7 @@ _CELL_SAMPLE_OFFSETS = (-0.25, 0.0, 0.25)
 _MIN_CELL_CONTRAST = 20.0
 
 
-def _undistort_to_normalized(points_px: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
+def undistort_to_normalized(points_px: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
     """Distorted pixels -> ideal normalized camera coordinates (x/z, y/z), iterated to convergence."""
     import cv2
 
@@ -38,7 +43,7 @@ def _undistort_to_normalized(points_px: np.ndarray, K: np.ndarray, dist: np.ndar
     return out.reshape(-1, 2)
 
 
-def _normalized_to_pixels(points_norm: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
+def normalized_to_pixels(points_norm: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
     import cv2
 
     pts = np.concatenate([points_norm, np.ones((len(points_norm), 1))], axis=1).reshape(-1, 1, 3)
@@ -98,8 +103,16 @@ def _detect_aruco(grey: np.ndarray, K: np.ndarray, dist: np.ndarray, marker: Aru
             )
         matching = [c for _, c in found]
     if not matching:
-        others = f" (ids in view: {', '.join(str(i) for i in sorted({i for i, _ in found}))})" if found else ""
-        raise InputError(f"{image_name}: marker {marker.description}: not found in the image{others}")
+        if found:
+            detail = f" (ids in view: {', '.join(str(i) for i in sorted({i for i, _ in found}))})"
+        else:
+            # OpenCV's detector says nothing of what it saw: a marker of a few pixels
+            # a cell is there but unreadable, which a dark quadrilateral shows.
+            cells = dictionary.markerSize + 2  # the code and its one-cell border
+            small = [q for q in _dark_quads(grey, min_side_px=max(_MIN_QUAD_SIDE_PX, cells))
+                     if _shortest_side_px(q) < _READABLE_CELL_PX * cells]
+            detail = f" ({_too_small(small, cells, 'ArUco marker')})" if small else ""
+        raise InputError(f"{image_name}: marker {marker.description}: not found in the image{detail}")
     # The same id twice (a reflection, a second print): the largest is the
     # closest and gives the most precise pose.
     best = max(matching, key=lambda c: abs(_signed_area(c)))
@@ -111,30 +124,55 @@ def _detect_aruco(grey: np.ndarray, K: np.ndarray, dist: np.ndarray, marker: Aru
 
 def _detect_pattern(grey: np.ndarray, K: np.ndarray, dist: np.ndarray, marker: PatternMarker, image_name: str) -> MarkerDetection:
     n = marker.cells_per_side
-    quads = _dark_quads(grey, min_side_px=_MIN_CELL_PX * n)
+    quads = _dark_quads(grey, min_side_px=max(_MIN_QUAD_SIDE_PX, n))
+    readable = [q for q in quads if _shortest_side_px(q) >= _MIN_CELL_PX * n]
+    too_small = [q for q in quads if _shortest_side_px(q) < _MIN_CELL_PX * n]
     best: tuple[int, float, np.ndarray] | None = None  # (bit errors, -area, corners)
-    closest_errors: int | None = None
-    for quad in quads:
+    closest: tuple[int, np.ndarray] | None = None  # (bit errors, corners) of the best that failed
+    for quad in readable:
         corners = _refine_corners(grey, quad, marker)
         decoded = _decode_pattern(grey, corners, K, dist, marker)
         if decoded is None:
             continue
         errors, ordered = decoded
-        closest_errors = errors if closest_errors is None else min(closest_errors, errors)
         if errors > marker.max_bit_errors:
+            if closest is None or errors < closest[0]:
+                closest = (errors, ordered)
             continue
         key = (errors, -abs(_signed_area(ordered)))
         if best is None or key < best[:2]:
             best = (*key, ordered)
     if best is None:
-        detail = f"{len(quads)} dark quadrilaterals examined"
-        if closest_errors is not None:
-            detail += f"; the closest had {closest_errors} of {marker.cells.size} cells wrong, at most {marker.max_bit_errors} allowed"
-        raise InputError(f"{image_name}: marker {marker.description}: not found in the image ({detail})")
+        raise InputError(f"{image_name}: marker {marker.description}: not found in the image "
+                         f"({_why_not_found(len(readable), closest, too_small, marker)})")
     corners = best[2]
     cell_px = _shortest_side_px(corners) / n
     corners = _refine_corners_along_edges(grey, corners, K, dist, search_px=_edge_search_px(cell_px * marker.border_rings))
     return MarkerDetection(corners_px=corners, bit_errors=best[0])
+
+
+def _why_not_found(examined: int, closest, too_small: list[np.ndarray], marker: PatternMarker) -> str:
+    """What the search saw: a candidate that reads wrong, or only candidates too small to read."""
+    n = marker.cells_per_side
+    if closest is not None and _shortest_side_px(closest[1]) / n >= _READABLE_CELL_PX:
+        return (f"{examined} dark quadrilaterals examined; the closest had {closest[0]} of {marker.cells.size} "
+                f"cells wrong, at most {marker.max_bit_errors} allowed")
+    # Cells of a few pixels blur into their neighbours: a wrong read there says
+    # nothing about the pattern, only that it is too small in the photo.
+    small = too_small + ([] if closest is None else [closest[1]])
+    if not small:
+        return f"{examined} dark quadrilaterals examined"
+    return _too_small(small, n, "pattern")
+
+
+def _too_small(quads: list[np.ndarray], cells_per_side: int, kind: str) -> str:
+    """The message for a marker that may be in view but too small to decode."""
+    largest = max(quads, key=_shortest_side_px)
+    sides = np.linalg.norm(largest - np.roll(largest, -1, axis=0), axis=1)
+    return (f"no dark quadrilateral large enough to decode: the largest is {sides.max():.0f} x {sides.min():.0f} px, "
+            f"{sides.min() / cells_per_side:.1f} px per cell of this {cells_per_side}-cell {kind}; it needs at least "
+            f"{_READABLE_CELL_PX:g} px per cell ({_READABLE_CELL_PX * cells_per_side:.0f} px a side): if that is the "
+            "marker, it is too small to decode, move the camera closer or print it larger")
 
 
 def _shortest_side_px(corners: np.ndarray) -> float:
@@ -214,6 +252,59 @@ def _refine_corners(grey: np.ndarray, quad: np.ndarray, marker: PatternMarker) -
     return refined
 
 
+# Edge points are found on profiles sampled this finely across the edge, ...
+_EDGE_STEP_PX = 0.125
+# ... and up to this far beyond the search range, so that an edge near its end is
+# still seen whole (a blurred step spreads over +-3 sigma).
+_EDGE_MARGIN_PX = 4.0
+# Gradient samples below this fraction of an edge's peak are noise, not edge.
+_EDGE_FLOOR = 0.2
+
+
+def edge_offsets_px(
+    smooth: np.ndarray, base_px: np.ndarray, normal: np.ndarray, search_px: float, polarity: int = -1
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-pixel position of a step edge along ``normal`` from each of ``base_px`` ((n, 2) pixels).
+
+    The edge is the one with the steepest step within +-``search_px`` (``polarity`` -1:
+    bright to dark along ``normal``, +1: dark to bright, 0: either); its position is
+    the centroid of the gradient over the whole step (where the gradient exceeds
+    :data:`_EDGE_FLOOR` of its peak). The steepest sample alone would do worse: the
+    bilinear profile's gradient is constant between pixel centres, so its maximum
+    snaps to the pixel grid, up to half a pixel off along an edge parallel to it.
+    Returns (offsets (n,) in pixels along ``normal``, valid (n,) bool): invalid where
+    the step is cut off by the sampled range or there is none.
+    """
+    import cv2
+
+    offsets = np.arange(-search_px - _EDGE_MARGIN_PX, search_px + _EDGE_MARGIN_PX + 0.5 * _EDGE_STEP_PX, _EDGE_STEP_PX)
+    probes = np.asarray(base_px, dtype=np.float64)[:, None, :] + offsets[None, :, None] * np.asarray(normal)[None, None, :]
+    profile = cv2.remap(
+        smooth, probes[..., 0].astype(np.float32), probes[..., 1].astype(np.float32), cv2.INTER_LINEAR
+    ).astype(np.float64)
+    slope = np.gradient(profile, _EDGE_STEP_PX, axis=1)
+    strength = np.abs(slope) if polarity == 0 else slope * float(polarity)
+    in_search = np.abs(offsets) <= search_px
+    k = np.argmax(np.where(in_search[None, :], strength, -np.inf), axis=1)
+    rows = np.arange(len(k))
+    peak = strength[rows, k]
+    if polarity == 0:  # follow the sign of the step found
+        strength = slope * np.sign(slope[rows, k])[:, None]
+    weight = strength - _EDGE_FLOOR * peak[:, None]
+    above = weight > 0.0
+    # The run of above-floor samples that holds the peak: bounded by the nearest
+    # sample below the floor on each side (another edge, the flat paper).
+    idx = np.broadcast_to(np.arange(len(offsets)), weight.shape)
+    left = np.maximum.accumulate(np.where(above, -1, idx), axis=1)[rows, k]
+    right = np.minimum.accumulate(np.where(above, len(offsets), idx)[:, ::-1], axis=1)[:, ::-1][rows, k]
+    run = (idx > left[:, None]) & (idx < right[:, None])
+    w = np.where(run, weight, 0.0)
+    total = w.sum(axis=1)
+    valid = (peak > 0.0) & (left >= 0) & (right < len(offsets)) & (total > 0.0)
+    centroid = (w * offsets[None, :]).sum(axis=1) / np.where(total > 0.0, total, 1.0)
+    return centroid, valid
+
+
 def _refine_corners_along_edges(
     grey: np.ndarray, corners: np.ndarray, K: np.ndarray, dist: np.ndarray, search_px: float
 ) -> np.ndarray:
@@ -223,14 +314,13 @@ def _refine_corners_along_edges(
     edges at once; an edge seen along its whole length is not, and fitting a
     line through it (in undistorted coordinates, where it is straight)
     averages the noise of dozens of edge points. Each edge point is the
-    steepest bright-to-dark step along the edge's inward normal, to a
-    fraction of a pixel. Returns the input where an edge cannot be measured.
+    bright-to-dark step along the edge's inward normal, to a fraction of a
+    pixel (:func:`edge_offsets_px`). Returns the input where an edge cannot
+    be measured.
     """
     import cv2
 
     smooth = cv2.GaussianBlur(grey.astype(np.float32), (0, 0), 1.0)
-    step_px = 0.125
-    offsets = np.arange(-search_px, search_px + 0.5 * step_px, step_px)
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     lines = []
     for i in range(4):
@@ -241,21 +331,11 @@ def _refine_corners_along_edges(
         inward = np.array([-direction[1], direction[0]])  # corners run clockwise on screen
         # Stay clear of the blurred corners themselves.
         base = start[None, :] + np.linspace(0.12, 0.88, max(8, int(length / 2)))[:, None] * along[None, :]
-        probes = base[:, None, :] + offsets[None, :, None] * inward[None, None, :]
-        profile = cv2.remap(
-            smooth, probes[..., 0].astype(np.float32), probes[..., 1].astype(np.float32), cv2.INTER_LINEAR
-        ).astype(np.float64)
-        slope = np.gradient(profile, axis=1)
-        k = np.argmin(slope, axis=1)  # steepest fall from the bright outside to the dark border
-        inside = (k > 0) & (k < len(offsets) - 1)
-        rows = np.flatnonzero(inside)
-        if len(rows) < 5:
+        offset, valid = edge_offsets_px(smooth, base, inward, search_px, polarity=-1)
+        if np.count_nonzero(valid) < 5:
             return corners
-        y0, y1, y2 = slope[rows, k[rows] - 1], slope[rows, k[rows]], slope[rows, k[rows] + 1]
-        curvature = y0 - 2.0 * y1 + y2
-        sub = np.where(np.abs(curvature) > 1e-9, 0.5 * (y0 - y2) / np.where(curvature == 0, 1, curvature), 0.0)
-        edge_px = base[rows] + ((offsets[k[rows]] + np.clip(sub, -0.5, 0.5) * step_px))[:, None] * inward[None, :]
-        ideal = _undistort_to_normalized(edge_px, K, dist) * [fx, fy] + [cx, cy]
+        edge_px = base[valid] + offset[valid, None] * inward[None, :]
+        ideal = undistort_to_normalized(edge_px, K, dist) * [fx, fy] + [cx, cy]
         vx, vy, x0, y0_ = cv2.fitLine(ideal.astype(np.float32), cv2.DIST_HUBER, 0, 0.01, 0.01).ravel()
         normal = np.array([-vy, vx], dtype=np.float64)
         lines.append((normal, float(normal @ np.array([x0, y0_], dtype=np.float64))))
@@ -267,7 +347,7 @@ def _refine_corners_along_edges(
             return corners
         ideal_corners.append(np.linalg.solve(system, [d1, d2]))
     norm = (np.array(ideal_corners) - [cx, cy]) / [fx, fy]
-    refined = _normalized_to_pixels(norm, K, dist)
+    refined = normalized_to_pixels(norm, K, dist)
     if np.linalg.norm(refined - corners, axis=1).max() > search_px:
         return corners  # an edge locked onto something else; keep the corner detector's answer
     return refined
@@ -282,7 +362,7 @@ def _sample_cells(grey: np.ndarray, corners: np.ndarray, K: np.ndarray, dist: np
     """
     import cv2
 
-    corners_norm = _undistort_to_normalized(corners, K, dist)
+    corners_norm = undistort_to_normalized(corners, K, dist)
     square = np.array([[0.0, 0.0], [n, 0.0], [n, n], [0.0, n]])
     homography, _ = cv2.findHomography(square, corners_norm)
     if homography is None:
@@ -293,7 +373,7 @@ def _sample_cells(grey: np.ndarray, corners: np.ndarray, K: np.ndarray, dist: np
     u, v = np.meshgrid(along, along)  # row index runs down the pattern (v)
     canonical = np.stack([u.ravel(), v.ravel()], axis=1).reshape(-1, 1, 2)
     norm = cv2.perspectiveTransform(canonical, homography).reshape(-1, 2)
-    pixels = _normalized_to_pixels(norm, K, dist).astype(np.float32)
+    pixels = normalized_to_pixels(norm, K, dist).astype(np.float32)
     values = cv2.remap(
         grey, pixels[:, 0].reshape(-1, 1), pixels[:, 1].reshape(-1, 1), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
     )

@@ -10,12 +10,14 @@ the whole chain for a photo, a calibration and a marker spec and returns a
 from __future__ import annotations
 
 import math
+import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 import numpy as np
 
 from ...errors import InputError
-from ..calibration import read_calibration
+from ..calibration import fit_intrinsics_to_image, read_camera_calibration
 from .detection import detect_marker
 from .spec import MarkerSpec, parse_marker_spec
 
@@ -59,18 +61,83 @@ def _rms_px(predicted: np.ndarray, observed: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
 
 
+# Corner noise assumed at the least when the pose's uncertainty is estimated: four
+# corners fix six pose parameters with only two degrees of freedom to spare, so
+# the residual alone can come out near zero by chance. On synthetic photos the
+# detector's corners are within 0.01-0.1 px of the truth (docs/marker.md).
+MIN_CORNER_SIGMA_PX = 0.1
+# The two IPPE poses are told apart when the worse one's squared residual exceeds
+# the better one's by more than this many corner-noise variances (3 sigma).
+AMBIGUITY_CHI2 = 9.0
+
+
+@dataclass(frozen=True)
+class PoseUncertainty:
+    """How well four corners fix the pose: one sigma, world axes, from the corners' noise.
+
+    ``corner_sigma_px`` is the corner noise assumed: the residual's (sqrt(2) x the RMS
+    reprojection error, as 8 coordinates fit 6 parameters), at least
+    :data:`MIN_CORNER_SIGMA_PX`; the pose's covariance is ``sigma^2 (J^T J)^-1`` with J the
+    corners' Jacobian. ``alternative_*``: IPPE's other pose (the tilt mirrored about the
+    line of sight) and how far it is from the chosen one; ``ambiguous`` when its corners fit
+    within noise (:data:`AMBIGUITY_CHI2`), so that nothing in the photo tells the two apart,
+    and it lies outside the chosen pose's 2-sigma region (inside, the sigmas cover it).
+    """
+
+    corner_sigma_px: float
+    camera_position_sigma_m: np.ndarray  # (3,) along world x, y, z
+    distance_sigma_m: float  # along the line from the marker centre to the camera
+    rotation_sigma_deg: float  # RMS angle of the rotation error
+    alternative_error_px: float  # RMS reprojection error of IPPE's other pose, refined (inf: none)
+    alternative_camera_offset_m: float  # its camera centre's distance from the chosen one's
+    alternative_rotation_deg: float  # the rotation between the two
+    ambiguous: bool
+
+    @property
+    def camera_position_sigma_total_m(self) -> float:
+        return float(np.linalg.norm(self.camera_position_sigma_m))
+
+    def to_json(self) -> dict:
+        return {
+            "corner_sigma_px": self.corner_sigma_px,
+            "camera_position_sigma_m": [_json_number(x) for x in self.camera_position_sigma_m],
+            "camera_position_sigma_total_m": _json_number(self.camera_position_sigma_total_m),
+            "distance_sigma_m": _json_number(self.distance_sigma_m),
+            "rotation_sigma_deg": _json_number(self.rotation_sigma_deg),
+            "ambiguous": self.ambiguous,
+            "alternative_pose": {
+                "reprojection_error_px": _json_number(self.alternative_error_px),
+                "camera_offset_m": _json_number(self.alternative_camera_offset_m),
+                "rotation_deg": _json_number(self.alternative_rotation_deg),
+            },
+            "note": ("one sigma from the corners' noise (corner_sigma_px) through the pose's Jacobian; "
+                     "ambiguous: IPPE's other pose (the tilt mirrored) fits the corners within noise and lies "
+                     "outside two sigmas of this one"),
+        }
+
+    def ambiguity_message(self, chosen_error_px: float) -> str:
+        return (
+            f"marker: the tilt is ambiguous: the two planar poses fit the corners equally well within noise "
+            f"({chosen_error_px:.3f} and {self.alternative_error_px:.3f} px RMS, corner noise {self.corner_sigma_px:.2f} px); "
+            f"the other one puts the camera {1000 * self.alternative_camera_offset_m:.0f} mm and "
+            f"{self.alternative_rotation_deg:.1f} deg away. View the marker more obliquely or from closer"
+        )
+
+
 @dataclass(frozen=True)
 class MarkerPose:
     world_to_camera: np.ndarray
     reprojection_error_px: float
     ippe_errors_px: tuple[float, float]  # (chosen solution, the other one), before refinement
+    uncertainty: PoseUncertainty | None = None  # None only where made by hand
 
 
 def solve_marker_pose(corners_px: np.ndarray, K: np.ndarray, dist: np.ndarray, size_m: float) -> MarkerPose:
     """World-to-camera pose from the 4 marker corners (TL, TR, BR, BL; distorted pixels).
 
-    IPPE gives both poses a planar square can have (the tilt ambiguity); the
-    one whose corners reproject closer wins and is refined by Levenberg-Marquardt.
+    IPPE gives both poses a planar square can have (the tilt ambiguity); both
+    are refined by Levenberg-Marquardt and the one whose corners reproject
+    closer wins. The result carries its :class:`PoseUncertainty`.
     """
     import cv2
 
@@ -80,30 +147,118 @@ def solve_marker_pose(corners_px: np.ndarray, K: np.ndarray, dist: np.ndarray, s
     count, rvecs, tvecs, _ = cv2.solvePnPGeneric(ippe_pts, image_pts, K, dist, flags=cv2.SOLVEPNP_IPPE_SQUARE)
     if count < 1:
         raise InputError("marker: the detected corners admit no pose (degenerate quadrilateral)")
+    # Each IPPE pose refined by Levenberg-Marquardt (never made worse: LM only
+    # ever stalls here); the better refined fit is the pose, the other the alternative.
     solutions = []
     for rvec, tvec in zip(rvecs, tvecs):
+        rvec, tvec = rvec.reshape(3, 1), tvec.reshape(3, 1)
         projected, _ = cv2.projectPoints(ippe_pts, rvec, tvec, K, dist)
-        solutions.append((_rms_px(projected, image_pts), rvec.reshape(3, 1), tvec.reshape(3, 1)))
-    solutions.sort(key=lambda s: s[0])
-    chosen_error, rvec, tvec = solutions[0]
-    other_error = solutions[1][0] if len(solutions) > 1 else float("inf")
+        ippe_error = _rms_px(projected, image_pts)
+        rvec_lm, tvec_lm = cv2.solvePnPRefineLM(ippe_pts, image_pts, K, dist, rvec.copy(), tvec.copy())
+        projected, _ = cv2.projectPoints(ippe_pts, rvec_lm, tvec_lm, K, dist)
+        refined_error = _rms_px(projected, image_pts)
+        if refined_error <= ippe_error:
+            rvec, tvec = rvec_lm, tvec_lm
+        solutions.append((min(refined_error, ippe_error), ippe_error, _ippe_pose_to_world(rvec, tvec)))
+    solutions.sort(key=lambda sol: sol[0])
+    error, chosen_ippe_error, world_to_camera = solutions[0]
+    other_error, other_ippe_error, alternative = solutions[1] if len(solutions) > 1 else (math.inf, math.inf, None)
+    uncertainty = pose_uncertainty(world_to_camera, corners_px, K, dist, size_m, error,
+                                   alternative_world_to_camera=alternative, alternative_error_px=other_error)
+    return MarkerPose(
+        world_to_camera=world_to_camera,
+        reprojection_error_px=error,
+        ippe_errors_px=(chosen_ippe_error, other_ippe_error),
+        uncertainty=uncertainty,
+    )
 
-    rvec_lm, tvec_lm = cv2.solvePnPRefineLM(ippe_pts, image_pts, K, dist, rvec.copy(), tvec.copy())
-    projected, _ = cv2.projectPoints(ippe_pts, rvec_lm, tvec_lm, K, dist)
-    refined_error = _rms_px(projected, image_pts)
-    if refined_error <= chosen_error:
-        rvec, tvec, error = rvec_lm, tvec_lm, refined_error
-    else:  # LM only ever stalls here, but never let it make things worse
-        error = chosen_error
+
+def _ippe_pose_to_world(rvec, tvec) -> np.ndarray:
+    import cv2
 
     ippe_to_camera = np.eye(4)
-    ippe_to_camera[:3, :3] = cv2.Rodrigues(rvec)[0]
-    ippe_to_camera[:3, 3] = tvec.ravel()
-    return MarkerPose(
-        world_to_camera=ippe_to_camera @ WORLD_TO_IPPE,
-        reprojection_error_px=error,
-        ippe_errors_px=(chosen_error, other_error),
+    ippe_to_camera[:3, :3] = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))[0]
+    ippe_to_camera[:3, 3] = np.asarray(tvec, dtype=np.float64).ravel()
+    return ippe_to_camera @ WORLD_TO_IPPE
+
+
+def pose_uncertainty(
+    world_to_camera: np.ndarray,
+    corners_px: np.ndarray,
+    K: np.ndarray,
+    dist: np.ndarray,
+    size_m: float,
+    reprojection_error_px: float,
+    *,
+    alternative_world_to_camera: np.ndarray | None,
+    alternative_error_px: float,
+) -> PoseUncertainty:
+    """The :class:`PoseUncertainty` of a marker pose fitted to ``corners_px``."""
+    import cv2
+
+    world = marker_corners_world(size_m)
+    rotation, t = world_to_camera[:3, :3], world_to_camera[:3, 3]
+
+    def perturbed(p: np.ndarray) -> np.ndarray:
+        # A small rotation (camera frame, applied after the pose) and a translation.
+        m = world_to_camera.copy()
+        m[:3, :3] = cv2.Rodrigues(p[:3].reshape(3, 1))[0] @ rotation
+        m[:3, 3] = t + p[3:]
+        return m
+
+    def centre(m: np.ndarray) -> np.ndarray:
+        return -m[:3, :3].T @ m[:3, 3]
+
+    steps = np.array([1e-6] * 3 + [1e-6 * max(float(np.linalg.norm(t)), 1e-3)] * 3)
+    j_corners = np.empty((8, 6))
+    j_centre = np.empty((3, 6))
+    for i, h in enumerate(steps):
+        e = np.zeros(6)
+        e[i] = h
+        plus, minus = perturbed(e), perturbed(-e)
+        j_corners[:, i] = (project_points(world, plus, K, dist) - project_points(world, minus, K, dist)).ravel() / (2 * h)
+        j_centre[:, i] = (centre(plus) - centre(minus)) / (2 * h)
+    sigma = max(math.sqrt(2.0) * float(reprojection_error_px), MIN_CORNER_SIGMA_PX)
+    normal = j_corners.T @ j_corners
+    if np.linalg.cond(normal) > 1e15:  # the corners do not fix the pose at all
+        covariance = np.full((6, 6), np.inf)
+    else:
+        covariance = sigma**2 * np.linalg.inv(normal)
+    centre_cov = j_centre @ covariance @ j_centre.T
+    c = centre(world_to_camera)
+    towards = c / max(float(np.linalg.norm(c)), 1e-12)
+    position_sigma = np.sqrt(np.clip(np.diag(centre_cov), 0.0, None))
+    distance_sigma = math.sqrt(max(float(towards @ centre_cov @ towards), 0.0))
+    rotation_sigma = math.degrees(math.sqrt(max(float(np.trace(covariance[:3, :3])), 0.0)))
+
+    chosen, other = reprojection_error_px, alternative_error_px
+    if alternative_world_to_camera is None or not math.isfinite(other):
+        offset = angle = math.inf
+        ambiguous = False
+    else:
+        offset = float(np.linalg.norm(centre(alternative_world_to_camera) - c))
+        angle = rotation_angle_deg(alternative_world_to_camera[:3, :3] @ rotation.T)
+        # Sum of squared corner residuals (4 corners) against the noise. An
+        # alternative inside the 2-sigma region (a near-frontal view's mirrored
+        # tilt) is no second answer: the sigmas already say how far off it may be.
+        fits_as_well = 4.0 * (other**2 - chosen**2) / sigma**2 < AMBIGUITY_CHI2
+        outside = angle > 2.0 * rotation_sigma or offset > 2.0 * float(np.linalg.norm(position_sigma))
+        ambiguous = bool(fits_as_well and outside)
+    return PoseUncertainty(
+        corner_sigma_px=sigma,
+        camera_position_sigma_m=position_sigma,
+        distance_sigma_m=distance_sigma,
+        rotation_sigma_deg=rotation_sigma,
+        alternative_error_px=other,
+        alternative_camera_offset_m=offset,
+        alternative_rotation_deg=angle,
+        ambiguous=ambiguous,
     )
+
+
+def rotation_angle_deg(rotation: np.ndarray) -> float:
+    """Angle of a rotation matrix, degrees."""
+    return math.degrees(math.acos(float(np.clip((np.trace(rotation) - 1.0) / 2.0, -1.0, 1.0))))
 
 
 @dataclass(frozen=True)
@@ -122,6 +277,9 @@ class PoseResult:
     distortion: np.ndarray
     image_size: tuple[int, int]  # (width, height)
     image_name: str
+    uncertainty: PoseUncertainty | None = None
+    calibration_image_size: tuple[int, int] | None = None  # what the calibration file records, if anything
+    notes: tuple[str, ...] = ()  # the notes and warnings raised on the way (intrinsics scaled, tilt ambiguous)
 
     @property
     def camera_to_world(self) -> np.ndarray:
@@ -165,8 +323,11 @@ class PoseResult:
             "corners_world_m": self.corners_world_m.tolist(),
             "bit_errors": self.bit_errors,
             "image_size": list(self.image_size),
+            "calibration_image_size": None if self.calibration_image_size is None else list(self.calibration_image_size),
             "camera_matrix": self.K.tolist(),
             "distortion": self.distortion.tolist(),
+            "uncertainty": None if self.uncertainty is None else self.uncertainty.to_json(),
+            "notes": list(self.notes),
         }
 
 
@@ -186,6 +347,45 @@ def check_marker_size(size_m: float) -> float:
             f"marker size: {size} m is not plausible for a printed marker; give the side length in metres (e.g. 0.1 for 10 cm)"
         )
     return size
+
+
+_LENGTH_UNITS_M = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+_LENGTH = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(m|cm|mm)?\s*$")
+# A camera farther than this from a marker it tracks: the marker's size was given
+# in the wrong unit (at 20 m a 10 cm marker is 3 px across for a 640-px webcam).
+MAX_PLAUSIBLE_CAMERA_DISTANCE_M = 20.0
+
+
+def parse_length_m(text: str, field: str = "--size") -> tuple[float, bool]:
+    """(metres, whether a unit was written) from ``0.1``, ``0.1m``, ``10cm`` or ``100mm``.
+
+    A bare number is metres; the flag tells :func:`check_camera_distance` whether
+    the user chose the unit or may have meant centimetres.
+    """
+    match = _LENGTH.match(str(text))
+    if match is None:
+        raise InputError(f"{field}: {text!r} is not a length (a number of metres, or with a unit: 0.1m, 10cm, 100mm)")
+    unit = match.group(2)
+    value = float(match.group(1)) * _LENGTH_UNITS_M[unit or "m"]
+    return value, unit is not None
+
+
+def check_camera_distance(result: "PoseResult", size_text: str, field: str = "--size") -> None:
+    """InputError when a marker size given without a unit puts the camera implausibly far away.
+
+    The distance follows from the marker's size in the photo: a size meant in
+    centimetres but read as metres puts the camera 100 times too far.
+    """
+    distance = float(np.linalg.norm(result.camera_centre_world_m))
+    if distance <= MAX_PLAUSIBLE_CAMERA_DISTANCE_M:
+        return
+    side_px = float(np.linalg.norm(result.corners_px - np.roll(result.corners_px, -1, axis=0), axis=1).mean())
+    size_text = str(size_text).strip()
+    raise InputError(
+        f"{field}: a {result.marker_size_m:g} m marker, {side_px:.0f} px across in {result.image_name}, puts the camera "
+        f"{distance:.0f} m away; a bare number is metres: write {size_text}cm or {size_text}mm if that is what it "
+        f"is, or {size_text}m to keep it"
+    )
 
 
 def read_photo(image: "str | Path | np.ndarray") -> tuple[np.ndarray, str]:
@@ -218,6 +418,9 @@ def pose_from_marker(
     size_m: float,
     *,
     image_name: str | None = None,
+    calibration_image_size: tuple[int, int] | None = None,
+    calibration_name: str | None = None,
+    warn: bool = True,
 ) -> PoseResult:
     """Camera pose (world = marker frame) from a photo showing the marker.
 
@@ -226,30 +429,44 @@ def pose_from_marker(
     an OpenCV FileStorage file or (K 3x3, distortion). ``marker``: a spec as
     for :func:`parse_marker_spec` or a parsed marker. ``size_m``: side length
     of the marker's black square in metres.
+
+    The calibration is fitted to the photo's size
+    (:func:`deltafield.capture.calibration.fit_intrinsics_to_image`): a file's recorded
+    image size, or ``calibration_image_size`` for a (K, distortion) pair (named
+    ``calibration_name`` in messages). Notes and warnings (intrinsics scaled, principal
+    point off-centre, the tilt ambiguous) are raised with :func:`warnings.warn` unless
+    ``warn`` is False (a caller tracking many frames); either way they are in the
+    result's ``notes``.
     """
     import cv2
 
     size = check_marker_size(size_m)
     if isinstance(calibration, (str, Path)):
-        K, dist = read_calibration(calibration)
+        read = read_camera_calibration(calibration)
+        K, dist, calibrated_size = read.K, read.distortion, read.image_size
         calibration_name = str(calibration)
     else:
         K = np.asarray(calibration[0], dtype=np.float64).reshape(3, 3)
         dist = np.asarray(calibration[1], dtype=np.float64).ravel()
-        calibration_name = "calibration"
+        calibrated_size = calibration_image_size
+        calibration_name = calibration_name or "calibration"
     marker_spec = parse_marker_spec(marker)
     bgr, read_name = read_photo(image)
     image_name = image_name or read_name
     height, width = bgr.shape[:2]
-    cx, cy = K[0, 2], K[1, 2]
-    if not (0.0 <= cx <= width and 0.0 <= cy <= height):
-        raise InputError(
-            f"{calibration_name}: camera matrix: principal point ({cx:g}, {cy:g}) lies outside the "
-            f"{width}x{height} image {image_name}; the calibration is for another resolution"
-        )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        K = fit_intrinsics_to_image(K, calibrated_size, width, height, calibration_name=calibration_name,
+                                    image_name=image_name)
+    raised = [(w.category, str(w.message)) for w in caught]
     grey = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
     detection = detect_marker(grey, K, dist, marker_spec, image_name=image_name)
     pose = solve_marker_pose(detection.corners_px, K, dist, size)
+    if pose.uncertainty is not None and pose.uncertainty.ambiguous:
+        raised.append((UserWarning, f"{image_name}: " + pose.uncertainty.ambiguity_message(pose.reprojection_error_px)))
+    if warn:
+        for category, message in raised:
+            warnings.warn(category(message), stacklevel=2)
     return PoseResult(
         world_to_camera=pose.world_to_camera,
         reprojection_error_px=pose.reprojection_error_px,
@@ -263,4 +480,7 @@ def pose_from_marker(
         distortion=dist,
         image_size=(width, height),
         image_name=image_name,
+        uncertainty=pose.uncertainty,
+        calibration_image_size=calibrated_size,
+        notes=tuple(message for _, message in raised),
     )
