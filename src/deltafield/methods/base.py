@@ -344,6 +344,30 @@ class Renderer:
         return readers[name]()
 
     # -- changes between frames -------------------------------------------------
+    @in_context
+    def set_camera(self, camera, background_rgb: np.ndarray | None = None) -> None:
+        """A new camera (pose and/or intrinsics, same size) and its photo (linear
+        (H, W, 3); None: the real scene rendered from the new camera, where the
+        photo is a render of it). Only what depends on the camera changes: its
+        view-projection and depth range, the lens remap where the intrinsics
+        changed, the photo. The lights' maps, the volumes and the programs are
+        world-space and stay (footage: one renderer, a new pose every frame)."""
+        old = self.scene.camera
+        if (camera.width, camera.height) != (old.width, old.height):
+            raise ValueError(f"set_camera: the camera is {camera.width}x{camera.height}, "
+                             f"the renderer's targets {old.width}x{old.height}")
+        if background_rgb is None and not self.scene.render_background:
+            raise ValueError("set_camera: a photo for the new camera is needed (the scene's photo is a file)")
+        if background_rgb is not None and np.shape(background_rgb) != (old.height, old.width, 3):
+            raise ValueError(f"set_camera: the photo is {np.shape(background_rgb)}, "
+                             f"not ({old.height}, {old.width}, 3)")
+        self.scene.camera = camera
+        if not (np.array_equal(old.K, camera.K) and np.array_equal(old.distortion, camera.distortion)):
+            self.remap.write(cam.undistort_remap(camera).tobytes())
+        self.z_near, self.z_far = cam.depth_range(camera, self.scene_lo, self.scene_hi)
+        self.clip_from_world = cam.clip_from_world(camera, self.z_near, self.z_far)
+        self._set_background(self.render_real_scene() if background_rgb is None else background_rgb)
+
     def set_lights(self, lights) -> None:
         """New lights: their views, the static part rebuilt, the photo
         re-rendered where it is a render of the real scene."""
