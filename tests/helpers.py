@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from deltafield.gpu.camera import resized
 from deltafield.scene.model import Camera, Scene, Settings
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -70,14 +71,9 @@ def small_demo(**overrides) -> Scene:
     return demo(200, 150, SMALL, grey=0.5, **overrides)
 
 
-def scaled_camera(camera: Camera, factor: float, width: int, height: int) -> Camera:
-    """The same camera at another resolution: pixel edges, not centres, scale (u + 0.5)."""
-    k = camera.K.copy()
-    k[0, 0] *= factor
-    k[1, 1] *= factor
-    k[0, 2] = (k[0, 2] + 0.5) * factor - 0.5
-    k[1, 2] = (k[1, 2] + 0.5) * factor - 0.5
-    return dataclasses.replace(camera, K=k, width=width, height=height)
+def scaled_camera(camera: Camera, width: int, height: int) -> Camera:
+    """The same camera at another resolution (deltafield.gpu.camera.resized)."""
+    return resized(camera, width, height)
 
 
 def translation(p) -> np.ndarray:

@@ -56,9 +56,8 @@ def _tabletop():
     from deltafield.scene.loader import load_scene
 
     scene = load_scene(EXAMPLES / "tabletop" / "scene.toml").with_settings(**SETTINGS)
-    factor = WIDTH / scene.camera.width
     # The photo is a render of the real scene: only its size has to follow the camera's.
-    return dataclasses.replace(scene, camera=scaled_camera(scene.camera, factor, WIDTH, HEIGHT),
+    return dataclasses.replace(scene, camera=scaled_camera(scene.camera, WIDTH, HEIGHT),
                                background_rgb=np.zeros((HEIGHT, WIDTH, 3), np.float32))
 
 

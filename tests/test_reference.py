@@ -204,7 +204,7 @@ def test_teapot_mu_matches_the_validation_ground_truth(mi):
     factor = 4
     scene = load_gt_scene(TEAPOT, background=None)
     full = scene.camera
-    scene.camera = scaled_camera(full, 1.0 / factor, full.width // factor, full.height // factor)
+    scene.camera = scaled_camera(full, full.width // factor, full.height // factor)
     result = render_reference(scene, spp=64, seed=7)
     with np.load(TEAPOT.parent / "gt.npz") as gt:
         gt_mu, gt_rho, gt_mask = block_mean(gt["mu"], factor), block_mean(gt["rho"], factor), gt["mask"]

@@ -8,6 +8,8 @@ order with no flips anywhere.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..scene.model import Camera
@@ -61,3 +63,16 @@ def undistort_remap(camera: Camera) -> np.ndarray:
     pts = np.stack([ii.ravel(), jj.ravel()], axis=-1)[:, None, :]
     und = cv2.undistortPoints(pts, camera.K, camera.distortion, P=camera.K)
     return und.reshape(h, w, 2).astype(np.float32)
+
+
+def resized(camera: Camera, width: int, height: int) -> Camera:
+    """The same camera with ``width`` x ``height`` pixels over the same field of
+    view: pixel edges scale, not centres (pixel (i, j) has its centre at (i, j),
+    so u + 0.5 scales); the distortion, in normalised coordinates, stays."""
+    sx, sy = width / camera.width, height / camera.height
+    k = np.array(camera.K, dtype=np.float64)
+    k[0, 0] *= sx
+    k[1, 1] *= sy
+    k[0, 2] = (k[0, 2] + 0.5) * sx - 0.5
+    k[1, 2] = (k[1, 2] + 0.5) * sy - 0.5
+    return dataclasses.replace(camera, K=k, width=int(width), height=int(height))

@@ -28,6 +28,7 @@ import numpy as np
 
 from ..api import check_finite
 from ..errors import InputError
+from ..gpu.camera import resized
 from ..imageio import encode_png, srgb8, write_files_atomically
 from ..methods import open_renderer
 from ..methods.base import FrameImages
@@ -79,16 +80,8 @@ def _kind(name: str):
 
 
 def scaled_camera(camera, factor: float):
-    """The same camera with ``factor`` times the pixels per side (the pixels'
-    edges scale, not their centres: u + 0.5)."""
-    width, height = max(8, round(camera.width * factor)), max(8, round(camera.height * factor))
-    fx, fy = width / camera.width, height / camera.height
-    k = camera.K.copy()
-    k[0, 0] *= fx
-    k[1, 1] *= fy
-    k[0, 2] = (k[0, 2] + 0.5) * fx - 0.5
-    k[1, 2] = (k[1, 2] + 0.5) * fy - 0.5
-    return dataclasses.replace(camera, K=k, width=width, height=height)
+    """The same camera with ``factor`` times the pixels per side (at least 8)."""
+    return resized(camera, max(8, round(camera.width * factor)), max(8, round(camera.height * factor)))
 
 
 class _Slot:
