@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "out" / "eval"
 IMAGES = ROOT / "docs" / "images"
 EXAMPLES = ROOT / "examples"
-SCENES = ("demo", "bunny_corner_synth", "teapot_desk_synth")
+SCENES = ("demo", "bunny_corner_synth", "teapot_desk_synth", "spot_probe_synth")
 REF_SPP, EXTRA_SPP = 2048, 1024  # the demo's answer; the depth-2 and black-O references
 QUICK_REF_SPP, QUICK_EXTRA_SPP = 256, 128
 

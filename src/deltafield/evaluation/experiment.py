@@ -10,7 +10,7 @@ of a :class:`Plan` against the scene's path-traced references.
 * scores: :func:`deltafield.evaluation.metrics.compare`, plus the error of the
   indirect part alone (method delta - dr delta against ref depth-3 - depth-2);
 * dvct at its defaults and at the sweep of ``Plan.dvct`` (cones, gather
-  resolution, volume size and resolution);
+  resolution, volume size and resolution, O's opacity);
 * flicker: lights orbiting ``flicker_degrees`` in ``flicker_frames`` frames;
 * the delta budget: direct, the bounce O removes or blocks, O's own bounce.
 
@@ -56,7 +56,7 @@ class Plan:
         ("dvct", ()), ("dvct 9 cones", (("dvct_cones", 9),)), ("dvct 16 cones", (("dvct_cones", 16),)),
         ("dvct 64 cones", (("dvct_cones", 64),)),
         ("dvct full-res gather", (("dvct_gather_scale", 1),)), ("dvct volume x8", (("volume_scale", 8.0),)),
-        ("dvct 64^3", (("lpv", 64),)))
+        ("dvct 64^3", (("lpv", 64),)), ("dvct extinction", (("dvct_object_opacity", "extinction"),)))
 
     def __post_init__(self):
         if self.lpv not in self.lpv_resolutions or self.steps not in self.propagation_steps:
@@ -171,7 +171,8 @@ def evaluate_scene(ev: EvalScene, plan: Plan = Plan(), log: Callable[[str], None
     # How close dr's shadow-mapped direct delta comes to the path-traced one.
     res["dr_vs_direct_reference"] = relative_delta_error(direct.delta, dr_delta, real)
     log(f"  dr against the depth-2 delta: {res['dr_vs_direct_reference']:.3f}")
-    res["flicker"] = _flicker(ev, p, cfg, equal, log)
+    # The orbit turns the point lights; an environment-lit scene has none to turn (not measured there yet).
+    res["flicker"] = _flicker(ev, p, cfg, equal, log) if ev.scene.lights else {}
     res["budget"], parts_images = _budget(ev, p, cfg, dr_delta)
     res["_images"] = {"reference": ref.delta, "perfect dr": direct.delta, **keep, "mask": ref.mask}
     res["_parts"] = parts_images
