@@ -161,3 +161,29 @@ def test_desk_lights_are_registered_to_the_photo(desk):
     assert fit.scale == pytest.approx(1.0, abs=0.02) and np.allclose(fit.white_balance, 1.0, atol=0.02)
     # The whole view is dimmer on average (the window's light falls off across the desk).
     assert 0.6 < fit_light_scale(scene.background_rgb, render, ids > 0, "scale").scale < 0.95
+
+
+@needs_synth_data
+def test_the_probe_lit_example_is_its_validation_scene_and_dvct_beats_dr_there(tmp_path, cli):
+    """examples/spot_probe_synth: the Grace probe alone, as one environment light
+    (the same image, scale and rotation as the validation scene's); dvct reads
+    it directly and gets closer to the path tracer than dr with 16 median-cut
+    lights (measured 0.662 against 0.717, docs/evaluation.md)."""
+    from deltafield.scene.gtjson import load_gt_scene
+    from deltafield.scene.loader import load_scene
+
+    folder = EXAMPLES / "spot_probe_synth"
+    toml = load_scene(folder / "scene.toml")
+    gt = load_gt_scene(VALIDATION / "public_spot_probe" / "scene.json", background=None)
+    assert toml.lights == [] and gt.lights == []
+    assert toml.environment.scale == gt.environment.scale == 1.5
+    assert toml.environment.mapping.describe() == gt.environment.mapping.describe()
+    assert np.array_equal(toml.environment.image_rgb, gt.environment.image_rgb)
+    errors = {}
+    for method in ("dr", "dvct"):
+        out = tmp_path / method
+        assert cli("render", folder / "scene.toml", "--method", method, "--out", out).rc == 0
+        run = cli("compare", folder / "reference", out)
+        errors[method] = json.loads(run.out)["relative_delta_error"]
+    assert errors["dvct"] < errors["dr"] < 0.8
+    assert errors["dvct"] < 0.7
