@@ -72,6 +72,10 @@ class Settings:
         "Off by default: measured against the path tracer it helps on one scene of three at 32 steps, two of "
         "three at 8 (docs/evaluation.md)", valid="needs `object_occlusion = true`")
     dir_vpls: int = setting(256, "VPLs of the `dir` method, per set (delta and object)", ge=1, le=4096)
+    dir_visibility: Literal["none", "object"] = setting(
+        "none", "VPL visibility of the `dir` method: `none` lets every VPL light its whole hemisphere; `object` "
+        "weights each VPL's light by its transmittance through O (a march through O's opacity volume on the "
+        "volume's grid) and adds a third set of `dir_vpls` VPLs, the real bounce O blocks (methods/dir.py)")
     dvct_cones: Literal[6, 9, 16, 32, 64] = setting(
         32, "cones per receiver of the `dvct` method, tiling the hemisphere (equal solid angles 2 pi / count, "
         "docs/radiometry.md); the error falls with the count on every evaluated scene and the cost grows with "
