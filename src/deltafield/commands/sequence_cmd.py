@@ -1,14 +1,28 @@
 """``deltafield sequence SCENE --orbit-light DEGREES --frames N --out DIR [--method M] [...]``
 
-Renders N frames while every light orbits O (``deltafield.sequence``). Writes
-into DIR, all or nothing:
+Renders N frames while every light orbits O (``deltafield.sequence``) and
+streams them into DIR as they are made, so memory stays flat however long the
+sequence:
 
-* ``frame_000.png`` ... : the composites (sRGB);
-* ``flicker.json``: the flicker figure, the per-step changes, the method,
-  settings and the median per-stage milliseconds. With ``--reference-spp N``
-  every frame is also path traced (Mitsuba 3, the same orbit,
-  ``--reference-max-depth``, default 3) and ``flicker`` is the change beyond
-  the reference's own; ``flicker_no_reference`` keeps the plain figure.
+* ``frame_000.png`` ... : the composites (sRGB), each written whole (under a
+  temporary name, then renamed) as soon as it is rendered; three digits up to
+  1000 frames, more beyond (``frame_0000.png`` ... for 1000 to 10000 frames);
+* ``flicker.json``, written last, only when every frame is done: the flicker
+  figure, the per-step changes, the method, settings and the median per-stage
+  milliseconds. With ``--reference-spp N`` every frame is also path traced
+  (Mitsuba 3, the same orbit, ``--reference-max-depth``, default 3) and
+  ``flicker`` is the change beyond the reference's own;
+  ``flicker_no_reference`` keeps the plain figure.
+
+Bad input (the scene, the arguments, a renderer that cannot be set up) is
+found before anything is written: DIR is left as it was. Interrupted (Ctrl-C,
+SIGTERM) or stopped by an error in frame k, the run leaves frames 0..k-1, each
+complete, no temporaries and no ``flicker.json`` (a ``flicker.json`` of an
+earlier run is removed before the first frame is written, so the file is there
+only when it describes the frames beside it), and says so in one line (exit
+130 when interrupted, 2 on an error). Run the command again to finish: frames
+are deterministic, so the rerun writes the same images. Files of other names
+in DIR (frames of an earlier, longer run among them) are left as they are.
 
 SCENE is a TOML scene or a validation ``scene.json`` (background: its gt.npz mu).
 """
@@ -17,23 +31,33 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from dataclasses import asdict
+from pathlib import Path
 
 from .. import api
+from ..errors import InputError
 from ..imageio import encode_png, srgb8, write_files_atomically
+from ..progress import Progress
 from ..scene.loader import load_scene
-from ..sequence import render_sequence
+from ..sequence import check_sequence_args, frame_name, render_sequence
 from .common import add_setting_overrides, setting_overrides
 
 HELP = "frames with the light orbiting O, and their flicker"
 
+EPILOG = ("Frames are written to DIR one by one as they are rendered; flicker.json last, when all are done. "
+          "An interrupted run leaves the frames done so far (each complete) and no flicker.json; "
+          "run it again to finish.")
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.epilog = EPILOG
     parser.add_argument("scene", metavar="SCENE", help="scene file (.toml, or a validation scene.json)")
     parser.add_argument("--orbit-light", metavar="DEGREES", type=float, required=True,
                         help="total angle the lights turn about the vertical axis through O")
     parser.add_argument("--frames", metavar="N", type=int, required=True, help="number of frames (>= 2)")
-    parser.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    parser.add_argument("--out", metavar="DIR", required=True,
+                        help="output folder: frame_NNN.png streamed as rendered, flicker.json when all are done")
     parser.add_argument("--reference-spp", metavar="N", type=int,
                         help="also path-trace every frame with N samples per pixel and subtract its change")
     parser.add_argument("--reference-max-depth", metavar="D", type=int, default=3,
@@ -41,15 +65,53 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_setting_overrides(parser)
 
 
+class FrameWriter:
+    """``on_frame`` of :func:`render_sequence`: each composite to its PNG, at once."""
+
+    def __init__(self, out_dir: str, frames: int, progress: Progress):
+        self.out_dir = Path(out_dir)
+        self.frames = frames
+        self.progress = progress
+        self.written = 0
+
+    def __call__(self, frame) -> None:
+        if self.written == 0:  # a flicker.json of an earlier run would describe other frames
+            if (self.out_dir / "flicker.json").is_file():
+                (self.out_dir / "flicker.json").unlink()
+        write_files_atomically(self.out_dir, {frame_name(frame.index, self.frames): encode_png(srgb8(frame.composite))})
+        self.written += 1
+        self.progress.advance()
+
+    def done_so_far(self) -> str:
+        if self.written == 0:
+            return "no frame was written"
+        last = frame_name(self.written - 1, self.frames)
+        return f"{frame_name(0, self.frames)}..{last} ({self.written} of {self.frames}) are complete in {self.out_dir}"
+
+
 def run(args: argparse.Namespace) -> int:
     scene = api.apply_overrides(load_scene(args.scene), setting_overrides(args))
-    result = render_sequence(scene, args.orbit_light, args.frames, reference_spp=args.reference_spp,
-                             reference_max_depth=args.reference_max_depth)
+    check_sequence_args(args.orbit_light, args.frames, args.reference_spp)
+    if (Path(args.out) / "flicker.json").is_dir():
+        raise InputError(f"{Path(args.out) / 'flicker.json'}: is a folder, not a file the output can replace")
+    with Progress(args.frames, "frames", label="sequence") as progress:
+        writer = FrameWriter(args.out, args.frames, progress)
+        try:
+            result = render_sequence(scene, args.orbit_light, args.frames, reference_spp=args.reference_spp,
+                                     reference_max_depth=args.reference_max_depth, on_frame=writer,
+                                     keep_frames=False)
+        except KeyboardInterrupt:
+            progress.close()
+            print(f"deltafield: interrupted; {writer.done_so_far()}, no flicker.json", file=sys.stderr)
+            return 130
+        except InputError as exc:
+            if writer.written == 0:
+                raise
+            raise InputError(f"{exc}; {writer.done_so_far()}, no flicker.json") from None
     record = result["record"]
     record["settings"] = asdict(scene.settings)
-    files = {f"frame_{i:03d}.png": encode_png(srgb8(c)) for i, c in enumerate(result["composites"])}
-    files["flicker.json"] = (json.dumps(record, indent=2) + "\n").encode()
-    write_files_atomically(args.out, files)
+    record["frame_files"] = [frame_name(0, args.frames), frame_name(args.frames - 1, args.frames)]
+    write_files_atomically(args.out, {"flicker.json": (json.dumps(record, indent=2) + "\n").encode()})
     against = " against the reference" if record["against_reference"] else ""
     print(f"{args.frames} frames, flicker{against} {record['flicker']:.4f}; wrote {args.out}")
     return 0

@@ -1,10 +1,22 @@
 """GPU stage timing: GL timer queries, one per ``with timer(stage)`` block,
 each block also a debug scope named after its stage (readable in RenderDoc or
-apitrace)."""
+apitrace).
+
+moderngl cannot delete a query object (``Query`` has no ``release``), so a
+new query per stage per frame leaks about 1 KiB of driver memory each, which a
+long sequence adds up; the queries are pooled per context instead and reused
+once read.
+"""
 
 from __future__ import annotations
 
 from contextlib import contextmanager
+
+from .context import shared_objects
+
+
+def _free_queries(ctx) -> list:
+    return shared_objects(ctx).setdefault("free_timer_queries", [])
 
 
 class StageTimer:
@@ -17,7 +29,8 @@ class StageTimer:
 
     @contextmanager
     def __call__(self, name: str):
-        query = self.ctx.query(time=True)
+        free = _free_queries(self.ctx)
+        query = free.pop() if free else self.ctx.query(time=True)
         self._queries.append((name, query))
         with self.ctx.debug_scope(name), query:
             yield
@@ -30,4 +43,6 @@ class StageTimer:
             if name not in timings:
                 raise KeyError(f"stage {name!r} is not one of {tuple(stages)}")
             timings[name] += query.elapsed / 1e6
+        _free_queries(self.ctx).extend(query for _, query in self._queries)
+        self._queries = []
         return timings

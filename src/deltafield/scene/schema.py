@@ -21,9 +21,12 @@ from .settings import settings_model
 MAX_COORDINATE = 1e6
 MAX_RADIOMETRIC = 1e9
 MAX_DISTORTION = 1e3
-Finite = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_COORDINATE, le=MAX_COORDINATE)]
+# Every number and flag is strict: a quoted "640" or a `true` where a number is meant is
+# an error, not a conversion (an integer still is a float), and 1 is not a flag.
+Finite = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-MAX_COORDINATE, le=MAX_COORDINATE)]
 Vec3 = tuple[Finite, Finite, Finite]
-NonNeg = Annotated[float, Field(ge=0.0, le=MAX_RADIOMETRIC, allow_inf_nan=False)]
+NonNeg = Annotated[float, Field(strict=True, ge=0.0, le=MAX_RADIOMETRIC, allow_inf_nan=False)]
+Flag = Annotated[bool, Field(strict=True)]
 RGB = tuple[NonNeg, NonNeg, NonNeg]
 Matrix4 = tuple[tuple[Finite, Finite, Finite, Finite], tuple[Finite, Finite, Finite, Finite],
                 tuple[Finite, Finite, Finite, Finite], tuple[Finite, Finite, Finite, Finite]]
@@ -35,11 +38,12 @@ class Strict(BaseModel):
 
 
 class Intrinsics(Strict):
-    fx: Annotated[float, Field(gt=0.0, le=MAX_COORDINATE, allow_inf_nan=False)]
-    fy: Annotated[float, Field(gt=0.0, le=MAX_COORDINATE, allow_inf_nan=False)]
+    fx: Annotated[float, Field(strict=True, gt=0.0, le=MAX_COORDINATE, allow_inf_nan=False)]
+    fy: Annotated[float, Field(strict=True, gt=0.0, le=MAX_COORDINATE, allow_inf_nan=False)]
     cx: Finite
     cy: Finite
-    distortion: list[Annotated[float, Field(allow_inf_nan=False, ge=-MAX_DISTORTION, le=MAX_DISTORTION)]] = \
+    distortion: list[Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-MAX_DISTORTION,
+                                            le=MAX_DISTORTION)]] = \
         Field(default_factory=list)
 
 
@@ -70,7 +74,7 @@ class CameraSpec(Strict):
 
 class BackgroundSpec(Strict):
     image: str | None = None  # PNG/JPEG (sRGB) or EXR/HDR (linear)
-    render_real_scene: bool = False  # use a render of the real scene alone as the photo
+    render_real_scene: Flag = False  # use a render of the real scene alone as the photo
 
     @model_validator(mode="after")
     def _one_source(self):
@@ -83,7 +87,7 @@ class ObjectSpec(Strict):
     name: str = ""
     mesh: str | None = None  # OBJ/PLY/glTF/GLB path
     shape: Literal["quad", "box", "sphere"] | None = None
-    size: list[Annotated[float, Field(gt=0.0, le=MAX_COORDINATE, allow_inf_nan=False)]] | None = None
+    size: list[Annotated[float, Field(strict=True, gt=0.0, le=MAX_COORDINATE, allow_inf_nan=False)]] | None = None
     object_to_world: Matrix4 = IDENTITY
     # "from_photo" (real objects only): estimated from the background photo under the
     # (registered) lights, one RGB value per mesh (deltafield.capture.registration).
@@ -112,8 +116,8 @@ class SpotSpec(Strict):
     position: Vec3
     direction: Vec3
     intensity: RGB  # W/sr
-    inner_deg: Annotated[float, Field(ge=0.0, le=89.0)] = 30.0
-    outer_deg: Annotated[float, Field(gt=0.0, le=89.0)] = 40.0
+    inner_deg: Annotated[float, Field(strict=True, ge=0.0, le=89.0)] = 30.0
+    outer_deg: Annotated[float, Field(strict=True, gt=0.0, le=89.0)] = 40.0
 
 
 class _ProbeImage(Strict):
@@ -125,10 +129,10 @@ class _ProbeImage(Strict):
     # The fisheye camera's orientation: 3x3 camera-to-world rotation (rows), default
     # looking straight up (docs/probe.md); mirror reads the image flipped left-right.
     camera_to_world: tuple[Vec3, Vec3, Vec3] | None = None
-    mirror: bool = False
-    min_elevation_deg: Annotated[float, Field(ge=-90.0, le=90.0)] | None = None
+    mirror: Flag = False
+    min_elevation_deg: Annotated[float, Field(strict=True, ge=-90.0, le=90.0)] | None = None
     center: tuple[Finite, Finite] | None = None
-    radius: Annotated[float, Field(gt=0.0, allow_inf_nan=False)] | None = None
+    radius: Annotated[float, Field(strict=True, gt=0.0, le=MAX_COORDINATE, allow_inf_nan=False)] | None = None
     calibration: str | None = None
 
 
@@ -136,7 +140,7 @@ class ProbeSpec(_ProbeImage):
     """The probe median-cut into K directional lights at load, for every method."""
 
     type: Literal["probe"]
-    lights: Annotated[int, Field(ge=1, le=4096)] = 16
+    lights: Annotated[int, Field(strict=True, ge=1, le=4096)] = 16
 
 
 class EnvironmentSpec(_ProbeImage):
