@@ -106,9 +106,12 @@ def test_an_output_that_is_a_folder_is_an_error(tmp_path):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_during_a_render_is_one_line_and_exit_130(tmp_path, sig):
     out = tmp_path / "out"
+    # A child started in the background of a non-interactive shell inherits SIGINT
+    # ignored (and Python then leaves it so): give it the default, as a terminal would.
     proc = subprocess.Popen([sys.executable, "-m", "deltafield.cli", "demo", "--out", str(out),
                              "--lpv-resolution", "64", "--propagation-steps", "256"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(3.0)  # well into the set-up or the frame (the whole run takes far longer)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
@@ -170,3 +173,66 @@ def test_a_deeply_nested_file_is_one_line(cli, tmp_path):
     path.write_text("a = " + "[" * 20000 + "]" * 20000 + "\n")
     line = run_bad(cli, tmp_path, path)
     assert str(path) in line
+
+
+def _truncated_images(folder):
+    import cv2
+    import OpenEXR
+
+    img = np.random.default_rng(0).uniform(0, 255, (36, 48, 3)).astype(np.uint8)
+    out = {}
+    for suffix in (".png", ".jpg"):
+        data = cv2.imencode(suffix, img)[1].tobytes()
+        out[suffix] = folder / f"photo{suffix}"
+        out[suffix].write_bytes(data[:len(data) // 2])
+    cv2.imwrite(str(folder / "full.hdr"), img.astype(np.float32) / 255)
+    with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
+                      {"RGB": img.astype(np.float32)}) as f:
+        f.write(str(folder / "full.exr"))
+    for suffix in (".hdr", ".exr"):
+        data = (folder / f"full{suffix}").read_bytes()
+        out[suffix] = folder / f"photo{suffix}"
+        out[suffix].write_bytes(data[:len(data) // 2])
+    return out
+
+
+@pytest.mark.parametrize("suffix, outcome", [(".png", "error"), (".hdr", "error"), (".exr", "error"),
+                                             (".jpg", "warning")])
+def test_a_truncated_photo_gives_our_line_only(cli, tmp_path, suffix, outcome):
+    """libpng, OpenCV and OpenEXR print their own lines (OpenEXR on stdout) when a
+    file is cut short: a child process sees every byte they write. A truncated
+    JPEG decodes, filled in grey: one warning that names it."""
+    photo = _truncated_images(tmp_path)[suffix]
+    doc = base()
+    doc["camera"]["width"], doc["camera"]["height"] = 48, 36
+    doc["background"] = {"image": photo.name}
+    scene = write_toml(tmp_path, doc)
+    run = cli.in_fresh_process("render", scene, "--out", tmp_path / "out")
+    lines = run.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"deltafield: {outcome}: ") and photo.name in lines[0], run.err
+    if outcome == "error":
+        assert run.rc == 2 and run.out == "" and not (tmp_path / "out").exists()
+    else:
+        assert run.rc == 0 and run.out.startswith("wrote")
+
+
+def test_control_characters_in_a_message_are_escaped(cli, tmp_path):
+    path = tmp_path / "scene\n\x1b[31mforged.toml"
+    run = cli("render", path, "--out", tmp_path / "out")
+    assert run.rc == 2 and len(run.err.strip().splitlines()) == 1
+    assert "\\n\\x1b[31mforged.toml" in run.err and "\x1b" not in run.err
+
+
+def test_a_python_warning_is_one_line_of_ours(cli, tmp_path):
+    """A probe read from a PNG warns (display values, not radiance): one
+    `deltafield: warning:` line, no Python source line."""
+    import cv2
+
+    cv2.imwrite(str(tmp_path / "probe.png"), np.full((32, 64, 3), 200, np.uint8))
+    doc = base()
+    doc["lights"] = [{"type": "probe", "path": "probe.png", "lights": 2}]
+    scene = write_toml(tmp_path, doc)
+    run = cli.in_fresh_process("render", scene, "--out", tmp_path / "out", "--method", "dr")
+    lines = run.err.strip().splitlines()
+    assert run.rc == 0, run.err
+    assert len(lines) == 1 and lines[0].startswith("deltafield: warning: ") and "probe.png" in lines[0]

@@ -265,13 +265,21 @@ def test_the_sequence_command_runs_in_flat_memory(tmp_path, monkeypatch):
     growth = rss[MEMORY_FRAMES] - rss[MEMORY_BASELINE]
     assert growth < MEMORY_BOUND_MIB, f"RSS grew {growth:.1f} MiB over {MEMORY_FRAMES - MEMORY_BASELINE} frames"
 
-    # The bound catches the old behaviour: the same run keeping its frames grows past it.
+    # The bound catches the old behaviour: the same run keeping its frames holds more than
+    # it. Counted by tracemalloc (numpy reports its arrays to it), since in a long test
+    # session the allocator can hand back memory freed by earlier tests and RSS need not rise.
+    import tracemalloc
+
     from deltafield.scene.loader import load_scene
 
     kept = {}
 
     def keep_sample(frame):
         if frame.index + 1 in (MEMORY_BASELINE, MEMORY_FRAMES):
-            kept[frame.index + 1] = _rss_mib()
-    render_sequence(load_scene(scene).with_settings(method="dr"), 90.0, MEMORY_FRAMES, on_frame=keep_sample)
+            kept[frame.index + 1] = tracemalloc.get_traced_memory()[0] / 2 ** 20
+    tracemalloc.start()
+    try:
+        render_sequence(load_scene(scene).with_settings(method="dr"), 90.0, MEMORY_FRAMES, on_frame=keep_sample)
+    finally:
+        tracemalloc.stop()
     assert kept[MEMORY_FRAMES] - kept[MEMORY_BASELINE] > MEMORY_BOUND_MIB

@@ -8,8 +8,9 @@ import signal
 import sys
 import threading
 
+from .capture.notes import collected, print_collected
 from .commands import COMMANDS
-from .errors import GPUError, InputError
+from .errors import GPUError, InputError, printable
 
 
 class _Parser(argparse.ArgumentParser):
@@ -45,17 +46,24 @@ def main(argv: list[str] | None = None) -> int:
     # SIGTERM takes the same way out as Ctrl-C: temporaries removed, one line, 130.
     previous = signal.signal(signal.SIGTERM, _terminated) if threading.current_thread() is threading.main_thread() \
         else None
-    try:
-        return int(args._module.run(args) or 0)
-    except (InputError, GPUError) as exc:
-        print(f"deltafield: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("deltafield: interrupted; nothing was written", file=sys.stderr)
-        return 130
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+    # Python warnings (ours and libraries') become one line each, after the command's own output.
+    with collected() as caught:
+        try:
+            return int(args._module.run(args) or 0)
+        except (InputError, GPUError) as exc:
+            print_collected(caught)
+            caught.clear()
+            print(f"deltafield: error: {printable(exc)}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print_collected(caught)
+            caught.clear()
+            print("deltafield: interrupted; nothing was written", file=sys.stderr)
+            return 130
+        finally:
+            print_collected(caught)
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -12,3 +12,24 @@ class InputError(Exception):
 
 class GPUError(Exception):
     """No usable OpenGL context (missing EGL, GL version too old, ...)."""
+
+
+def printable(text: str) -> str:
+    """``text`` as one line of plain characters: a newline, carriage return, ANSI
+    escape or any other control character in a path, a key or a library's
+    message is written as an escape (``\\n``, ``\\x1b``), so no input can forge a
+    second line or recolour the terminal."""
+    out = []
+    for ch in str(text):
+        code = ord(ch)
+        if ch == "\n":
+            out.append("\\n")
+        elif ch == "\r":
+            out.append("\\r")
+        elif ch == "\t":
+            out.append(" ")
+        elif code < 32 or code == 127 or 0x80 <= code < 0xA0:
+            out.append(f"\\x{code:02x}")
+        else:
+            out.append(ch)
+    return "".join(out)

@@ -378,6 +378,24 @@ def choose_encoder(candidates: tuple[str, ...] = H264_ENCODERS) -> tuple[str, bo
     return FALLBACK_ENCODER, False
 
 
+def _default_floating_point_environment() -> None:
+    """This thread's floating-point environment set to the C default. A thread
+    inherits its creator's, and llvmpipe sets flush-to-zero and denormals-are-zero
+    on the threads that call it; x264's rate control, in floating point, then gives
+    other bytes. The likely cause of the run-to-run difference below; where the C
+    library has no ``fesetenv`` (not glibc) nothing is done."""
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("m")
+    try:
+        libm = ctypes.CDLL(name) if name else None
+        if libm is not None:
+            libm.fesetenv(ctypes.c_void_p(-1))  # glibc's FE_DFL_ENV is ((const fenv_t *) -1)
+    except (OSError, AttributeError):
+        pass
+
+
 class Mp4Writer:
     """Frames into an MP4 under a temporary name in the output folder, renamed to
     ``path`` by :meth:`commit` (so the file is whole or absent); :meth:`abort`
@@ -410,6 +428,7 @@ class Mp4Writer:
     def _encode(self) -> None:
         import av
 
+        _default_floating_point_environment()
         w, h = self.size
         pad = (w % 2, h % 2)  # yuv420p needs even sizes: an odd last column/row is repeated in the video only
         container = None

@@ -5,8 +5,11 @@ Inside the pipeline every image is float32 linear RGB, row 0 = top.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +27,37 @@ def linear_to_srgb(x: np.ndarray) -> np.ndarray:
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055).astype(np.float32)
 
 
+@contextlib.contextmanager
+def decoder_messages(path):
+    """Run a C decoder (libpng, libjpeg, OpenCV, OpenEXR) with what it prints to
+    the process's stderr and stdout (OpenEXR writes its warnings there) caught
+    instead of shown: a failed decode then gives our one line only, and a decode
+    that succeeded with complaints (a truncated JPEG is filled in grey) gives one
+    warning that names the file."""
+    streams = (sys.stdout, sys.stderr)
+    for stream in streams:
+        stream.flush()
+    saved = [os.dup(fd) for fd in (1, 2)]
+    with tempfile.TemporaryFile() as caught:
+        for fd in (1, 2):
+            os.dup2(caught.fileno(), fd)
+        failed = True
+        try:
+            yield
+            failed = False
+        finally:
+            for stream in streams:  # what Python code printed meanwhile goes with the rest
+                stream.flush()
+            for fd, copy in zip((1, 2), saved):
+                os.dup2(copy, fd)
+                os.close(copy)
+            caught.seek(0)
+            text = " ".join(caught.read().decode("utf-8", "replace").split())
+            if text and not failed:
+                warnings.warn(f"{path}: the decoder reported: {text[:300]} (the image may be incomplete)",
+                              stacklevel=3)
+
+
 def read_image_linear(path: str | Path) -> np.ndarray:
     """Read a photo or HDR image as float32 linear RGB (H, W, 3).
 
@@ -39,7 +73,10 @@ def read_image_linear(path: str | Path) -> np.ndarray:
     if suffix == ".exr":
         img = read_exr(path)
     else:
-        raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR)
+        with decoder_messages(path):
+            raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR)
+            if raw is None:
+                raise InputError(f"{path}: not a readable image")
         if raw is None:
             raise InputError(f"{path}: not a readable image")
         if raw.ndim == 2:
@@ -64,7 +101,7 @@ def read_exr(path: str | Path) -> np.ndarray:
     import OpenEXR
 
     try:
-        with OpenEXR.File(str(path)) as f:
+        with decoder_messages(path), OpenEXR.File(str(path)) as f:
             channels = f.channels()
             if "RGB" in channels:
                 img = np.asarray(channels["RGB"].pixels, dtype=np.float32)

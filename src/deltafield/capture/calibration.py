@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..imageio import decoder_messages
 from ..scene.schema import MAX_COORDINATE, MAX_DISTORTION
 from .notes import Note
 
@@ -59,7 +60,8 @@ def read_camera_calibration(path: str | Path) -> Calibration:
     # OpenCV raises cv2.error, or (OpenCV 5, from its Python binding) a
     # SystemError, on an empty, garbled or non-mapping file.
     try:
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+        with decoder_messages(path):
+            fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     except (cv2.error, SystemError) as exc:
         raise InputError(f"{path}: not a readable OpenCV FileStorage file ({_first_line(exc)})") from None
     if not fs.isOpened():

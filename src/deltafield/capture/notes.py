@@ -13,6 +13,8 @@ import contextlib
 import sys
 import warnings
 
+from ..errors import printable
+
 
 class Note(UserWarning):
     """Information, not a problem: what the tool did on the user's behalf."""
@@ -31,7 +33,7 @@ def print_collected(caught) -> list[str]:
     messages = []
     for item in caught:
         kind = "note" if issubclass(item.category, Note) else "warning"
-        text = " ".join(str(item.message).split())  # one line, whatever the message held
+        text = printable(" ".join(str(item.message).split()))  # one line, whatever the message held
         print(f"deltafield: {kind}: {text}", file=sys.stderr)
         messages.append(text)
     return messages

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import InputError
+from ...imageio import decoder_messages
 
 
 @dataclass(frozen=True)
@@ -131,7 +132,8 @@ def load_pattern_marker(path: str | Path) -> PatternMarker:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: marker pattern image not found")
-    grey = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    with decoder_messages(path):
+        grey = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
     if grey is None:
         raise InputError(f"{path}: marker pattern: not a readable image")
     dark = grey < 128
