@@ -94,8 +94,16 @@ class EnvironmentLight:
 
     def prefiltered_latlong(self, half_angle_rad: float, size=PREFILTER_SIZE) -> np.ndarray:
         """(H, W, 3) mean radiance over the cone of ``half_angle_rad`` about each
-        texel's direction: what a cone of that aperture sees of the environment."""
-        return prefilter(*self.world_latlong(), half_angle_rad, size)
+        texel's direction: what a cone of that aperture sees of the environment
+        (kept per aperture: a renderer set up again when O moves asks again)."""
+        key = (float(half_angle_rad), tuple(size))
+        if key not in self._prefiltered:
+            self._prefiltered[key] = prefilter(*self.world_latlong(), half_angle_rad, size)
+        return self._prefiltered[key]
+
+    @cached_property
+    def _prefiltered(self) -> dict:
+        return {}
 
     def point_lights(self, count: int) -> list[DirectionalLight]:
         """Median cut into ``count`` directional lights (capture.probe, brightest first)."""
