@@ -291,3 +291,23 @@ def test_surfels_cover_the_real_surfaces_inside_the_volume_and_o():
     assert albedo_area[o][:, 3].sum() == pytest.approx(area, rel=1e-5)
     again = sample_surfels(scene.real, scene.synthetic, lo, hi, 32)
     assert all(np.array_equal(a, b) for a, b in zip((pos_id, normal, albedo_area), again))
+
+
+@pytest.mark.parametrize("method", ["dr", "dvct"])
+def test_turning_the_environment_moves_the_shadow_and_a_full_turn_gives_it_back(tmp_path, ctx, method):
+    write_hdr(tmp_path / "sky.hdr", sky_with_sun(32, 64, sky=0.05, sun=(400.0, 380.0, 350.0), row=8, col=40))
+    scene = load_scene(_toml_scene(tmp_path)).with_settings(method=method, environment_lights=4)
+    with open_renderer(scene, ctx) as renderer:
+        renderer.render_frame()
+        first = renderer.read("composite")
+        renderer.set_lights([], scene.environment.rotated(90.0))
+        assert len(renderer.scene.lights) == (4 if method == "dr" else 0)
+        renderer.render_frame()
+        turned = renderer.read("composite")
+        renderer.set_lights([], scene.environment.rotated(360.0))
+        renderer.render_frame()
+        back = renderer.read("composite")
+    assert np.abs(turned - first).max() > 0.05  # the sun's shadow went elsewhere
+    # A full turn: the same light, to rounding; for dvct a direction on a bin's edge may
+    # land in the next bin (measured: 6 of 5184 values, at most 0.6 %, the one-pixel sun's).
+    np.testing.assert_allclose(back, first, rtol=1e-2, atol=2e-3)

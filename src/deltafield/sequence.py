@@ -3,7 +3,7 @@ vertical (world +y) axis through the centre of O's bounding box (the world
 origin without O), and their flicker, against a path-traced orbit if asked.
 
 Frame i is turned by DEGREES * i / (N - 1), so the first frame is the scene as
-given. Every frame is rendered from scratch (same VPL seed, no temporal
+given; an environment light turns about +y by the same angle. Every frame is rendered from scratch (same VPL seed, no temporal
 state), so the same frame twice gives the same image. Where the photo is a
 render of the real scene it is re-rendered for each light position
 (``Renderer.set_lights``); a photo file stays as it is. The flicker figure is
@@ -85,11 +85,18 @@ def check_sequence_args(degrees: float, frames: int, reference_spp: int | None) 
 
 
 def _orbit_scenes(scene, degrees: float, frames: int):
-    """(index, lights of the frame or None for the scene's own) of every frame."""
+    """(index, (lights, environment) of the frame, or None for the scene's own)
+    of every frame: the point lights orbit the pivot, an environment light turns
+    about +y by the same angle."""
     base_lights = list(scene.lights)
     pivot = orbit_pivot(scene)
     for i in range(frames):
-        yield i, (orbit_lights(base_lights, degrees * i / (frames - 1), pivot) if i > 0 else None)
+        if i == 0:
+            yield i, None
+            continue
+        angle = degrees * i / (frames - 1)
+        environment = None if scene.environment is None else scene.environment.rotated(angle)
+        yield i, (orbit_lights(base_lights, angle, pivot), environment)
 
 
 def reference_frames(scene, degrees: float, frames: int, spp: int,
@@ -98,8 +105,8 @@ def reference_frames(scene, degrees: float, frames: int, spp: int,
     off O), O's mask) of each frame."""
     from .reference import differential_composite, render_reference
 
-    for _, lights in _orbit_scenes(scene, degrees, frames):
-        framed = scene if lights is None else replace(scene, lights=lights)
+    for _, lighting in _orbit_scenes(scene, degrees, frames):
+        framed = scene if lighting is None else replace(scene, lights=lighting[0], environment=lighting[1])
         result = render_reference(framed, spp=spp, max_depth=max_depth, seed=0)
         yield differential_composite(result.mu, result.mu, result.rho, result.object_mask)[1], result.object_mask
 
@@ -137,10 +144,10 @@ def orbit_frames(scene, degrees: float, frames: int, ctx=None, reference_spp: in
         if reference_spp is not None else None
     mask = None
     with open_renderer(scene, ctx) as renderer:  # a caller's context stays the caller's
-        for i, lights in _orbit_scenes(scene, degrees, frames):
+        for i, lighting in _orbit_scenes(scene, degrees, frames):
             ref_delta, ref_mask = next(reference) if reference is not None else (None, None)
-            if lights is not None:
-                renderer.set_lights(lights)
+            if lighting is not None:
+                renderer.set_lights(*lighting)
             timings = renderer.render_frame()
             if mask is None:  # O's pixels depend on the geometry and camera only: read once
                 images = renderer.images()

@@ -171,8 +171,7 @@ def evaluate_scene(ev: EvalScene, plan: Plan = Plan(), log: Callable[[str], None
     # How close dr's shadow-mapped direct delta comes to the path-traced one.
     res["dr_vs_direct_reference"] = relative_delta_error(direct.delta, dr_delta, real)
     log(f"  dr against the depth-2 delta: {res['dr_vs_direct_reference']:.3f}")
-    # The orbit turns the point lights; an environment-lit scene has none to turn (not measured there yet).
-    res["flicker"] = _flicker(ev, p, cfg, equal, log) if ev.scene.lights else {}
+    res["flicker"] = _flicker(ev, p, cfg, equal, log)  # the orbit turns point lights and the environment
     res["budget"], parts_images = _budget(ev, p, cfg, dr_delta)
     res["_images"] = {"reference": ref.delta, "perfect dr": direct.delta, **keep, "mask": ref.mask}
     res["_parts"] = parts_images

@@ -94,6 +94,9 @@ class Renderer:
         self.composite_pass = CompositePass.shared(self.ctx)
         # The renderer's own copy: moving lights or O never changes the caller's scene.
         self.scene = copy.copy(scene)
+        # The methods that need point lights get the environment's median cut after the
+        # scene's own lights; set_lights keeps the two apart.
+        self._point_light_count = len(scene.lights)
         if scene.environment is not None and not self.reads_environment:
             self.scene.lights = list(scene.lights) + scene.environment.point_lights(
                 scene.settings.environment_lights)
@@ -368,10 +371,28 @@ class Renderer:
         self.clip_from_world = cam.clip_from_world(camera, self.z_near, self.z_far)
         self._set_background(self.render_real_scene() if background_rgb is None else background_rgb)
 
-    def set_lights(self, lights) -> None:
-        """New lights: their views, the static part rebuilt, the photo
-        re-rendered where it is a render of the real scene."""
-        self.change_real_scene(lights=lights)
+    def set_lights(self, lights, environment=None) -> None:
+        """New lights (and, when given, a new environment light in place of the
+        scene's): their views, the static part rebuilt, the photo re-rendered
+        where it is a render of the real scene. A method that reads the
+        environment itself is set up again for a new one (its surfels and
+        prefiltered sky follow it); the others get its median cut anew, and keep
+        the current one's when none is given."""
+        lights = list(lights)
+        if environment is not None and self.reads_environment:
+            self._release_objects()
+            self.scene.lights, self.scene.environment = lights, environment
+            self._point_light_count = len(lights)
+            self._set_up()
+            if self.scene.render_background:
+                self._set_background(self.render_real_scene())
+            return
+        if environment is not None:
+            from_environment = environment.point_lights(self.scene.settings.environment_lights)
+        else:
+            from_environment = self.scene.lights[self._point_light_count:]
+        self._point_light_count = len(lights)
+        self.change_real_scene(lights=lights + list(from_environment))
 
     @in_context
     def set_synthetic(self, synthetic) -> None:

@@ -105,6 +105,14 @@ class EnvironmentLight:
     def _prefiltered(self) -> dict:
         return {}
 
+    def rotated(self, degrees: float) -> "EnvironmentLight":
+        """The same light turned by ``degrees`` about world +y (the probe's
+        ``rotate_deg`` convention: positive turns +z towards +x)."""
+        import dataclasses
+
+        mapping = dataclasses.replace(self.mapping, rotate_deg=self.mapping.rotate_deg + float(degrees))
+        return EnvironmentLight(self.image_rgb, mapping, self.scale, self.min_elevation_deg, self.source)
+
     def point_lights(self, count: int) -> list[DirectionalLight]:
         """Median cut into ``count`` directional lights (capture.probe, brightest first)."""
         from ..capture.probe import sample_probe
