@@ -19,4 +19,4 @@ if [ ! -x .venv/bin/python ]; then
 fi
 . .venv/bin/activate
 python -m pip install -q --upgrade pip
-python -m pip install -q -e '.[test,reference,viewer]'
+python -m pip install -q -e '.[test,reference,viewer,cluster]'

@@ -35,7 +35,7 @@ import statistics
 from array import array
 from contextlib import closing
 from dataclasses import dataclass, replace
-from typing import Callable, Iterator
+from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
@@ -84,13 +84,13 @@ def check_sequence_args(degrees: float, frames: int, reference_spp: int | None) 
         raise InputError(f"--reference-spp: must be positive, got {reference_spp}")
 
 
-def _orbit_scenes(scene, degrees: float, frames: int):
+def _orbit_scenes(scene, degrees: float, frames: int, start: int = 0, stop: int | None = None):
     """(index, (lights, environment) of the frame, or None for the scene's own)
-    of every frame: the point lights orbit the pivot, an environment light turns
-    about +y by the same angle."""
+    of frames ``start``..``stop - 1`` (every frame by default): the point lights
+    orbit the pivot, an environment light turns about +y by the same angle."""
     base_lights = list(scene.lights)
     pivot = orbit_pivot(scene)
-    for i in range(frames):
+    for i in range(start, frames if stop is None else stop):
         if i == 0:
             yield i, None
             continue
@@ -99,13 +99,13 @@ def _orbit_scenes(scene, degrees: float, frames: int):
         yield i, (orbit_lights(base_lights, angle, pivot), environment)
 
 
-def reference_frames(scene, degrees: float, frames: int, spp: int,
-                     max_depth: int = 3) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+def reference_frames(scene, degrees: float, frames: int, spp: int, max_depth: int = 3, start: int = 0,
+                     stop: int | None = None) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """The orbit path traced, one frame at a time: (reference delta (rho - mu
-    off O), O's mask) of each frame."""
+    off O), O's mask) of each frame (of frames ``start``..``stop - 1``)."""
     from .reference import differential_composite, render_reference
 
-    for _, lighting in _orbit_scenes(scene, degrees, frames):
+    for _, lighting in _orbit_scenes(scene, degrees, frames, start, stop):
         framed = scene if lighting is None else replace(scene, lights=lighting[0], environment=lighting[1])
         result = render_reference(framed, spp=spp, max_depth=max_depth, seed=0)
         yield differential_composite(result.mu, result.mu, result.rho, result.object_mask)[1], result.object_mask
@@ -132,19 +132,25 @@ class SequenceFrame:
     timings_ms: dict[str, float]  # render_frame's milliseconds per stage
     reference_delta: np.ndarray | None = None  # the path-traced delta of the same frame
     reference_mask: np.ndarray | None = None
+    png: bytes | None = None  # the composite encoded already (a cluster worker's), else None
 
 
 def orbit_frames(scene, degrees: float, frames: int, ctx=None, reference_spp: int | None = None,
-                 reference_max_depth: int = 3) -> Iterator[SequenceFrame]:
+                 reference_max_depth: int = 3, start: int = 0, stop: int | None = None) -> Iterator[SequenceFrame]:
     """The orbit's frames, one at a time (nothing is kept between them here).
     With ``reference_spp`` each frame carries its path-traced delta, rendered
-    just before it."""
+    just before it. ``start``/``stop``: frames ``start``..``stop - 1`` of the
+    N-frame orbit only (a cluster task's chunk), each the same image as in the
+    whole run, since no frame depends on the one before."""
     check_sequence_args(degrees, frames, reference_spp)
-    reference = reference_frames(scene, degrees, frames, reference_spp, reference_max_depth) \
+    stop = frames if stop is None else stop
+    if not 0 <= start < stop <= frames:
+        raise ValueError(f"frame range {start}..{stop - 1} is not within 0..{frames - 1}")
+    reference = reference_frames(scene, degrees, frames, reference_spp, reference_max_depth, start, stop) \
         if reference_spp is not None else None
     mask = None
     with open_renderer(scene, ctx) as renderer:  # a caller's context stays the caller's
-        for i, lighting in _orbit_scenes(scene, degrees, frames):
+        for i, lighting in _orbit_scenes(scene, degrees, frames, start, stop):
             ref_delta, ref_mask = next(reference) if reference is not None else (None, None)
             if lighting is not None:
                 renderer.set_lights(*lighting)
@@ -217,18 +223,22 @@ class FlickerStats:
 
 def render_sequence(scene, degrees: float, frames: int, ctx=None, reference_spp: int | None = None,
                     reference_max_depth: int = 3, on_frame: Callable[[SequenceFrame], None] | None = None,
-                    keep_frames: bool = True) -> dict:
+                    keep_frames: bool = True, source: Iterable[SequenceFrame] | None = None) -> dict:
     """Render the orbit; returns the flicker record (against a path-traced
     reference of the same orbit when ``reference_spp`` is given, with the
     median per-stage milliseconds), O's mask and, with ``keep_frames``, the
     composites and deltas (linear) of every frame. ``on_frame(frame)`` is
     called with each :class:`SequenceFrame` as soon as it is rendered; with
-    ``keep_frames=False`` nothing of a frame outlives it (flat memory)."""
+    ``keep_frames=False`` nothing of a frame outlives it (flat memory).
+    ``source``: a generator of the frames 0..N-1, in order, rendered elsewhere
+    (``deltafield.cluster``'s) instead of here; closed however the loop ends."""
     check_sequence_args(degrees, frames, reference_spp)
     composites, deltas = [], []
     stage_ms = {s: array("d") for s in STAGES}
     plain = against = mask = None
-    with closing(orbit_frames(scene, degrees, frames, ctx, reference_spp, reference_max_depth)) as stream:
+    if source is None:
+        source = orbit_frames(scene, degrees, frames, ctx, reference_spp, reference_max_depth)
+    with closing(iter(source)) as stream:
         for frame in stream:  # closed (the renderer released) however the loop ends
             if plain is None:
                 mask = frame.mask

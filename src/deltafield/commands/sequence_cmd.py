@@ -25,6 +25,19 @@ are deterministic, so the rerun writes the same images. Files of other names
 in DIR (frames of an earlier, longer run among them) are left as they are.
 
 SCENE is a TOML scene or a validation ``scene.json`` (background: its gt.npz mu).
+
+With ``--ray [ADDRESS]`` the frames are rendered by a Ray cluster
+(``deltafield.cluster``, ``docs/cluster.md``): a local instance of
+``--ray-workers`` workers without an ADDRESS, the cluster at ADDRESS with one
+(``auto``, ``ray://host:port``), in tasks of ``--ray-chunk`` consecutive
+frames. The driver writes the frames and flicker.json itself, in frame order,
+so DIR is the same as a single-process run's (flicker.json's milliseconds
+aside). ``--resume`` (with ``--ray``) renders only the frames not already
+complete in DIR; flicker.json needs every frame's delta, so it is written only
+when this run rendered every frame: a resumed run that skipped frames leaves
+none and says so (run without ``--resume`` for the figure). Without Ray
+installed, ``--ray`` is one line naming the extra to install, and DIR is left
+as it was.
 """
 
 from __future__ import annotations
@@ -33,6 +46,7 @@ import argparse
 import json
 import sys
 from dataclasses import asdict
+from contextlib import closing
 from pathlib import Path
 
 from .. import api
@@ -41,6 +55,7 @@ from ..imageio import encode_png, srgb8, write_files_atomically
 from ..progress import Progress
 from ..scene.loader import load_scene
 from ..sequence import check_sequence_args, frame_name, render_sequence
+from ..cluster import cluster_frames, connect, import_ray
 from .common import add_setting_overrides, setting_overrides
 
 HELP = "frames with the light orbiting O, and their flicker"
@@ -62,27 +77,62 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also path-trace every frame with N samples per pixel and subtract its change")
     parser.add_argument("--reference-max-depth", metavar="D", type=int, default=3,
                         help="path length of the reference (default 3: direct light and one bounce)")
+    cluster = parser.add_argument_group("cluster (Ray, pip install 'deltafield[cluster]')")
+    cluster.add_argument("--ray", metavar="ADDRESS", nargs="?", const=LOCAL_RAY,
+                         help="render on Ray: a local instance without ADDRESS, else the cluster at ADDRESS "
+                              "(auto, ray://host:port); put it after SCENE, or write --ray=ADDRESS")
+    cluster.add_argument("--ray-workers", metavar="N", type=int,
+                         help="workers of the local Ray instance (default: one per core)")
+    cluster.add_argument("--ray-chunk", metavar="FRAMES", type=int, default=DEFAULT_CHUNK_FRAMES,
+                         help=f"consecutive frames per task (default {DEFAULT_CHUNK_FRAMES})")
+    cluster.add_argument("--resume", action="store_true",
+                         help="with --ray: render only the frames not complete in DIR (then no flicker.json "
+                              "unless every frame was rendered in this run)")
     add_setting_overrides(parser)
+
+
+LOCAL_RAY = ""  # --ray without an address
+DEFAULT_CHUNK_FRAMES = 4
+_PNG_END = b"IEND\xaeB`\x82"  # the last 8 bytes of every whole PNG
+
+
+def complete_frame(path: Path) -> bool:
+    """A frame file written whole (renames make a partial one impossible, but
+    a file of that name from elsewhere may be anything): PNG start and end."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(8)
+            f.seek(0, 2)
+            if f.tell() < 16:
+                return False
+            f.seek(-8, 2)
+            return head == b"\x89PNG\r\n\x1a\n" and f.read(8) == _PNG_END
+    except OSError:
+        return False
 
 
 class FrameWriter:
     """``on_frame`` of :func:`render_sequence`: each composite to its PNG, at once."""
 
-    def __init__(self, out_dir: str, frames: int, progress: Progress):
+    def __init__(self, out_dir: str, frames: int, progress: Progress, already: int = 0):
         self.out_dir = Path(out_dir)
         self.frames = frames
         self.progress = progress
         self.written = 0
+        self.already = already  # frames complete in out_dir before (--resume)
 
     def __call__(self, frame) -> None:
         if self.written == 0:  # a flicker.json of an earlier run would describe other frames
             if (self.out_dir / "flicker.json").is_file():
                 (self.out_dir / "flicker.json").unlink()
-        write_files_atomically(self.out_dir, {frame_name(frame.index, self.frames): encode_png(srgb8(frame.composite))})
+        png = frame.png if frame.png is not None else encode_png(srgb8(frame.composite))
+        write_files_atomically(self.out_dir, {frame_name(frame.index, self.frames): png})
         self.written += 1
         self.progress.advance()
 
     def done_so_far(self) -> str:
+        if self.already:
+            return f"{self.already + self.written} of {self.frames} frames are complete in {self.out_dir}"
         if self.written == 0:
             return "no frame was written"
         last = frame_name(self.written - 1, self.frames)
@@ -94,12 +144,45 @@ def run(args: argparse.Namespace) -> int:
     check_sequence_args(args.orbit_light, args.frames, args.reference_spp)
     if (Path(args.out) / "flicker.json").is_dir():
         raise InputError(f"{Path(args.out) / 'flicker.json'}: is a folder, not a file the output can replace")
-    with Progress(args.frames, "frames", label="sequence") as progress:
-        writer = FrameWriter(args.out, args.frames, progress)
+    if args.ray is None:
+        for given, option in ((args.resume, "--resume"), (args.ray_workers is not None, "--ray-workers"),
+                              (args.ray_chunk != DEFAULT_CHUNK_FRAMES, "--ray-chunk")):
+            if given:
+                raise InputError(f"{option}: only with --ray")
+        return _render(args, scene, list(range(args.frames)), None)
+    if args.ray_chunk < 1:
+        raise InputError(f"--ray-chunk: must be at least 1 frame, got {args.ray_chunk}")
+    if args.ray_workers is not None and (args.ray_workers < 1 or args.ray != LOCAL_RAY):
+        raise InputError(f"--ray-workers: a positive count, for a local instance only (--ray without an "
+                         f"address), got {args.ray_workers}" + (f" with --ray {args.ray}" if args.ray else ""))
+    import_ray()  # not installed: one line, before anything is looked at or written
+    indices = list(range(args.frames))
+    if args.resume:
+        indices = [i for i in indices if not complete_frame(Path(args.out) / frame_name(i, args.frames))]
+        if not indices:
+            print(f"{args.frames} frames: all complete in {args.out} already; nothing rendered")
+            return 0
+    with connect(args.ray or None, args.ray_workers) as ray:
+        source = cluster_frames(ray, scene, args.orbit_light, args.frames, indices, args.ray_chunk,
+                                args.reference_spp, args.reference_max_depth)
+        return _render(args, scene, indices, source)
+
+
+def _render(args: argparse.Namespace, scene, indices: list[int], source) -> int:
+    """Frames ``indices`` (from ``source``, a cluster's, or rendered here) into
+    DIR, then flicker.json when they are all the frames."""
+    every_frame = len(indices) == args.frames
+    with Progress(len(indices), "frames", label="sequence") as progress:
+        writer = FrameWriter(args.out, args.frames, progress, already=args.frames - len(indices))
         try:
-            result = render_sequence(scene, args.orbit_light, args.frames, reference_spp=args.reference_spp,
-                                     reference_max_depth=args.reference_max_depth, on_frame=writer,
-                                     keep_frames=False)
+            if every_frame:
+                result = render_sequence(scene, args.orbit_light, args.frames, reference_spp=args.reference_spp,
+                                         reference_max_depth=args.reference_max_depth, on_frame=writer,
+                                         keep_frames=False, source=source)
+            else:
+                with closing(source):
+                    for frame in source:
+                        writer(frame)
         except KeyboardInterrupt:
             progress.close()
             print(f"deltafield: interrupted; {writer.done_so_far()}, no flicker.json", file=sys.stderr)
@@ -108,6 +191,10 @@ def run(args: argparse.Namespace) -> int:
             if writer.written == 0:
                 raise
             raise InputError(f"{exc}; {writer.done_so_far()}, no flicker.json") from None
+    if not every_frame:
+        print(f"{args.frames} frames: rendered {len(indices)}, {writer.already} complete already; no "
+              f"flicker.json (it needs every frame rendered in one run: run without --resume); wrote {args.out}")
+        return 0
     record = result["record"]
     record["settings"] = asdict(scene.settings)
     record["frame_files"] = [frame_name(0, args.frames), frame_name(args.frames - 1, args.frames)]
