@@ -53,7 +53,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from .errors import InputError
-from .imageio import _umask, encode_png, srgb8, srgb_to_linear, write_files_atomically
+from .imageio import current_umask, encode_png, srgb8, srgb_to_linear, write_files_atomically
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 H264_ENCODERS = ("libx264", "libopenh264")  # what PyAV wheels carry, best first
@@ -416,7 +416,7 @@ class Mp4Writer:
         for stale in path.parent.glob(f".{path.name}.*.part"):  # a killed run's leftover
             stale.unlink(missing_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-        os.fchmod(fd, 0o666 & ~_umask())
+        os.fchmod(fd, 0o666 & ~current_umask())
         os.close(fd)
         self.path, self.tmp = path, Path(tmp)
         self.size, self.fps, self.encoder = size, fps, encoder
@@ -490,23 +490,15 @@ def _matrix(m: np.ndarray | None):
 
 class ObjectCentroid:
     """O's pixels in the photo's grid (as ``Renderer.images().mask``, through the lens
-    model): their centroid (u, v) and count. The lens remap is made once for the clip
-    (its intrinsics do not change); ``Renderer.to_photo_grid`` makes it anew on every
-    call, which costs more than a small frame's render."""
-
-    def __init__(self, camera):
-        from .gpu.camera import undistort_remap
-
-        remap = undistort_remap(camera)
-        self.map_x, self.map_y = np.ascontiguousarray(remap[..., 0]), np.ascontiguousarray(remap[..., 1])
+    model, the renderer's own remap): their centroid (u, v) and count."""
 
     def __call__(self, renderer) -> tuple[list[float] | None, int]:
         import cv2
 
         ids = renderer.read("gbuffer.pos_id")[..., 3]
         on_o = (ids > len(renderer.real) + 0.5).astype(np.uint8)
-        mask = cv2.remap(on_o, self.map_x, self.map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
-                         borderValue=0)
+        mask = cv2.remap(on_o, renderer.photo_remap, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                         borderValue=0)  # a two-channel float map: (x, y) per photo pixel
         count = int(mask.sum())
         if count == 0:
             return None, 0
@@ -530,7 +522,7 @@ def composite_clip(scene, clip, tracks: list[Track], plans: list[FramePlan], out
     camera = scene.camera
     size = (camera.width, camera.height)
     encoder = encoder or choose_encoder()[0]
-    object_centroid = ObjectCentroid(camera)
+    object_centroid = ObjectCentroid()
     with open_renderer(scene, ctx) as renderer:
         try:
             frames_dir.mkdir(parents=True, exist_ok=True)

@@ -152,7 +152,7 @@ def encode_exr(img: np.ndarray) -> bytes:
             return fh.read()
 
 
-def _umask() -> int:
+def current_umask() -> int:
     current = os.umask(0)
     os.umask(current)
     return current
@@ -177,7 +177,7 @@ def write_files_atomically(out_dir: str | Path, files: dict[str, bytes]) -> None
         for stale in out_dir.glob(f".{name}.*.part"):
             stale.unlink(missing_ok=True)
     staged: list[tuple[Path, Path]] = []
-    mode = 0o666 & ~_umask()  # mkstemp makes 0600; outputs get what the user's umask gives
+    mode = 0o666 & ~current_umask()  # mkstemp makes 0600; outputs get what the user's umask gives
     try:
         for name, data in files.items():
             fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".part", dir=out_dir)

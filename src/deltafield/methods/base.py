@@ -127,7 +127,9 @@ class Renderer:
         self.background = ctx.texture(size, 3, np.ascontiguousarray(scene.background_rgb, dtype=np.float32).tobytes(),
                                       dtype="f4")
         self.background.label = "background"
-        self.remap = ctx.texture(size, 2, cam.undistort_remap(scene.camera).tobytes(), dtype="f4")
+        # Photo pixel -> G-buffer position (the lens model), for the composite and to_photo_grid.
+        self.photo_remap = cam.undistort_remap(scene.camera)
+        self.remap = ctx.texture(size, 2, self.photo_remap.tobytes(), dtype="f4")
         self.remap.label = "remap"
         self.z_near, self.z_far = cam.depth_range(scene.camera, self.scene_lo, self.scene_hi)
         self.clip_from_world = cam.clip_from_world(scene.camera, self.z_near, self.z_far)
@@ -330,7 +332,7 @@ class Renderer:
         through the lens model as the composite does; and (H, W) bool where the
         photo pixel falls inside the G-buffer (elsewhere the result is 0)."""
         h, w = image.shape[:2]
-        remap = cam.undistort_remap(self.scene.camera)
+        remap = self.photo_remap
         i = np.floor(remap[..., 0] + 0.5).astype(np.int64)
         j = np.floor(remap[..., 1] + 0.5).astype(np.int64)
         inside = (i >= 0) & (i < w) & (j >= 0) & (j < h)
@@ -366,7 +368,8 @@ class Renderer:
                              f"not ({old.height}, {old.width}, 3)")
         self.scene.camera = camera
         if not (np.array_equal(old.K, camera.K) and np.array_equal(old.distortion, camera.distortion)):
-            self.remap.write(cam.undistort_remap(camera).tobytes())
+            self.photo_remap = cam.undistort_remap(camera)
+            self.remap.write(self.photo_remap.tobytes())
         self.z_near, self.z_far = cam.depth_range(camera, self.scene_lo, self.scene_hi)
         self.clip_from_world = cam.clip_from_world(camera, self.z_near, self.z_far)
         self._set_background(self.render_real_scene() if background_rgb is None else background_rgb)

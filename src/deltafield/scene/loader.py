@@ -136,9 +136,9 @@ def build_scene(spec: SceneSpec, base: Path, source: str) -> Scene:
     lights, environment = [], None
     for i, light in enumerate(spec.lights):
         if light.type == "environment":
-            environment = _environment(light, resolve, f"lights[{i}]", source)
+            environment = environment_from_spec(light, resolve, f"lights[{i}]", source)
         else:
-            lights.extend(_lights(light, resolve, f"lights[{i}]", source))
+            lights.extend(lights_from_spec(light, resolve, f"lights[{i}]", source))
     settings = Settings(**spec.settings.model_dump())
     volume = None if spec.volume is None else VolumeBounds(np.array(spec.volume.min), np.array(spec.volume.max))
     h, w = camera.height, camera.width
@@ -230,7 +230,7 @@ def _mesh_appearance(mesh, n_vertices: int):
     return uv, texture, albedo
 
 
-def _lights(spec, resolve, field: str, source: str):
+def lights_from_spec(spec, resolve, field: str, source: str):
     if spec.type == "directional":
         direction = unit_vector(spec.direction, f"{source}: {field}.direction")
         return [DirectionalLight(direction, np.array(spec.irradiance))]
@@ -247,7 +247,7 @@ def _lights(spec, resolve, field: str, source: str):
 
 
 
-def _environment(spec, resolve, field: str, source: str):
+def environment_from_spec(spec, resolve, field: str, source: str):
     """The probe as one EnvironmentLight (its image read and its mapping checked now)."""
     path = resolve(spec.path)
     if not path.is_file():

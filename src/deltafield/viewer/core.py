@@ -203,11 +203,9 @@ class ViewerCore:
         if slot.preview:
             scene = self._preview_scene(scene)
         old = slot.versions
-        # With an environment, a renderer's lights hold its cut into directional
-        # lights (methods/base.py), which set_lights with the scene's lights would drop.
-        has_environment = getattr(scene, "environment", None) is not None
+        # set_lights keeps an environment's cut into directional lights (methods/base.py).
         fresh = slot.renderer is None or versions["settings"] != old["settings"] or \
-            versions["environment"] != old["environment"] or (has_environment and versions["lights"] != old["lights"])
+            versions["environment"] != old["environment"]
         if fresh:
             slot.release()
             slot.renderer = open_renderer(scene, self.ctx)

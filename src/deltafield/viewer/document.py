@@ -171,8 +171,8 @@ class SceneDocument:
     def _build_light(self, index: int, spec):
         """The model lights of one ``[[lights]]`` entry (an EnvironmentLight for an environment)."""
         if spec.type == "environment":
-            return loader._environment(spec, self._resolve, f"lights[{index}]", self.source)
-        return loader._lights(spec, self._resolve, f"lights[{index}]", self.source)
+            return loader.environment_from_spec(spec, self._resolve, f"lights[{index}]", self.source)
+        return loader.lights_from_spec(spec, self._resolve, f"lights[{index}]", self.source)
 
     @property
     def lights(self) -> list:
