@@ -154,7 +154,7 @@ def test_dvct_under_a_sky_shades_o_and_darkens_the_table_under_it(tmp_path, ctx)
     real = ~images.mask
     assert images.mask.any() and np.all(np.isfinite(images.composite))
     # a shadow, and the orange ball's own bounce (through the surfels) far weaker and orange
-    assert delta[real].min() < -0.05 and 0.0 < delta[real].max() < 0.01 * -delta[real].min()
+    assert delta[real].min() < -0.05 and 0.0 < delta[real].max() < 0.02 * -delta[real].min()
     bright = real & (delta > 0)
     assert delta_rgb[bright].sum(0)[0] > 3 * delta_rgb[bright].sum(0)[2]
     # the darkest real pixel lies next to O (the contact shadow), not at the image edge

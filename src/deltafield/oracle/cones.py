@@ -23,10 +23,21 @@ sqrt(Omega) at distance t (D^2 = Omega t^2: its cross-section), is sampled at
 the mip level whose cells are D wide (lod = log2(D / s), at least 0), and
 advances by one footprint, D, each step (at least one cell). Along it
 
-    L += T * I(c(p), -d) / s^3 * dt,    T *= exp(-sigma(p) dt),
+    L += T_O * I(c(p), -d) / s^3 * dt,   T_real *= exp(-sigma_real(p) dt),
+    T_O *= 1 - coverage_O(p)  (or exp(-sigma_O(p) dt), dvct_object_opacity),
 
 starting ``start_cells`` cells from x and ending where the cone leaves the
-volume or T < T_MIN. Each cone is marched once for rho (the real scene's
+volume or T_real < T_MIN: at the first real surface, whose emission counts in
+full. The real extinction does not dim the real emission before it, because a
+voxelized surface's emission and its extinction share cells and the filtering
+puts the extinction in front: at coarse levels a sample a footprint before a
+wall, or one beside the receiver's own floor, already reads the surface's
+extinction. Dimmed, the cones read 0.45 of the one-bounce irradiance of mu's
+VPLs (summed point to point, 40 receivers inside the bunny corner's volume);
+undimmed, 1.00 (docs/radiometry.md). What this gives up: a partly open real
+occluder (T_real above T_MIN) lets the light behind it through in full; O's
+cells still dim it, so the delta keeps O's blocking. The environment at the
+cone's end is dimmed by T_real * T_O. Each cone is marched once for rho (the real scene's
 emission plus the delta's, extinction of the real scene and O) and mu (the
 real scene alone) together; the delta is their difference, exactly zero where
 the cone meets neither O's cells nor the delta's emission. A receiver with normal n gathers E = sum_k w_k L_k over
@@ -160,20 +171,21 @@ def trace_pair(origin_world, direction, omega: float, volumes: dict, origin_grid
     rho: emission real + delta (the real surfaces O shadows, -) through
     extinction real + O, and O's own emission through the real scene's
     extinction alone (it leaves O's surface outwards: O's cells must not
-    block it, as trilinear filtering would have them do); mu: real alone. A trace
-    stops adding once its transmittance is below T_MIN; the march ends when
-    both have, or at the volume's edge. On O's own receivers (``receiver_is_
+    block it, as trilinear filtering would have them do); mu: real alone. The
+    real extinction ends the march (at the first real surface, where the real
+    transmittance falls below T_MIN, or at the volume's edge) and dims the
+    environment, but not the emission before it (module doc). On O's own receivers (``receiver_is_
     object``) rho's extinction leaves O out: a cone starting on O would
     otherwise be blocked by O's own cells at once."""
     n = volumes["sigma_real"][0].shape[0]
     s = cell_size_m
     d = np.asarray(direction, dtype=np.float64)
     toward = -d  # the light travels from the cell towards the receiver
-    radiance = {"rho": np.zeros(3), "mu": np.zeros(3)}
-    transmittance = {"rho": 1.0, "mu": 1.0}
+    rho, mu = np.zeros(3), np.zeros(3)
+    t_real, t_object = 1.0, 1.0
     t = start_cells * s
     sqrt_omega = np.sqrt(omega)
-    while max(transmittance.values()) >= T_MIN:
+    while t_real >= T_MIN:
         p = np.asarray(origin_world, dtype=np.float64) + t * d
         cell = (p - origin_grid) / s
         if np.any(cell < 0.0) or np.any(cell >= n):
@@ -186,21 +198,14 @@ def trace_pair(origin_world, direction, omega: float, volumes: dict, origin_grid
         own = sample(volumes["emission_object"], cell, lod)
         sigma_real = float(sample(volumes["sigma_real"], cell, lod))
         sigma_object = 0.0 if receiver_is_object else float(sample(volumes["sigma_object"], cell, lod))
-        if transmittance["rho"] >= T_MIN:
-            radiance["rho"] = radiance["rho"] + transmittance["rho"] * lobe_intensity(real + delta, toward) / s ** 3 * dt
-        if transmittance["mu"] >= T_MIN:
-            # O's own light leaves O's surface outwards: O's cells do not block it
-            # (mu's transmittance is the real scene's alone).
-            radiance["rho"] = radiance["rho"] + transmittance["mu"] * lobe_intensity(own, toward) / s ** 3 * dt
-            radiance["mu"] = radiance["mu"] + transmittance["mu"] * lobe_intensity(real, toward) / s ** 3 * dt
-        if object_opacity == "coverage":
-            transmittance["rho"] *= np.exp(-sigma_real * dt) * (1.0 - sigma_object)
-        else:
-            transmittance["rho"] *= np.exp(-(sigma_real + sigma_object) * dt)
-        transmittance["mu"] *= np.exp(-sigma_real * dt)
+        # The real emission is not dimmed by the real extinction (module doc).
+        rho = rho + (t_object * lobe_intensity(real + delta, toward) + lobe_intensity(own, toward)) / s ** 3 * dt
+        mu = mu + lobe_intensity(real, toward) / s ** 3 * dt
+        t_real *= np.exp(-sigma_real * dt)
+        t_object *= (1.0 - sigma_object) if object_opacity == "coverage" else np.exp(-sigma_object * dt)
         t += dt
     sky = environment_lookup(environment, d)
-    return radiance["rho"] + transmittance["rho"] * sky, radiance["mu"] + transmittance["mu"] * sky
+    return rho + t_real * t_object * sky, mu + t_real * sky
 
 
 def lobe_intensity(coeffs: np.ndarray, toward: np.ndarray) -> np.ndarray:

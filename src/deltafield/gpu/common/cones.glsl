@@ -62,9 +62,11 @@ void cone_trace_pair(vec3 x, vec3 n, bool object_receiver, out vec3 e_rho, out v
         vec3 d = frame * u_cones[k].xyz;
         vec3 toward = -d;
         vec3 l_rho = vec3(0.0), l_mu = vec3(0.0);
-        float t_rho = 1.0, t_mu = 1.0;
+        // The real scene's transmittance (both traces) and O's (rho's): the cone
+        // ends at the first real surface, where t_real falls below T_MIN.
+        float t_real = 1.0, t_object = 1.0;
         float t = u_start_cells * s;
-        while (max(t_rho, t_mu) >= T_MIN) {
+        while (t_real >= T_MIN) {
             vec3 cell = volume_cell_coord(x + t * d);
             if (any(lessThan(cell, vec3(0.0))) || any(greaterThanEqual(cell, vec3(n_cells)))) break;
             float footprint = max(t * sqrt_omega, s);
@@ -76,26 +78,27 @@ void cone_trace_pair(vec3 x, vec3 n, bool object_receiver, out vec3 e_rho, out v
             vec3 own = emission(u_object_r, u_object_g, u_object_b, uvw, lod, toward);
             float sigma_real = textureLod(u_sigma_real, uvw, lod).r;
             float sigma_object = object_receiver ? 0.0 : textureLod(u_sigma_object, uvw, lod).r;
-            if (t_rho >= T_MIN) l_rho += t_rho * max(real + delta, vec3(0.0)) * inv_volume * dt;
-            if (t_mu >= T_MIN) {
-                // O's own light leaves O's surface outwards: O's cells do not block it.
-                l_rho += t_mu * max(own, vec3(0.0)) * inv_volume * dt;
-                l_mu += t_mu * max(real, vec3(0.0)) * inv_volume * dt;
-            }
-            #if OBJECT_COVERAGE
+            // Real light counts in full up to the surface that ends the cone: a
+            // voxelized surface's emission shares its cells with its extinction,
+            // which the filtering would put in front of it (oracle/cones.py).
+            // Only O's cells dim it, in rho; O's own light leaves O outwards and
+            // they do not dim that.
+            l_rho += t_object * max(real + delta, vec3(0.0)) * inv_volume * dt + max(own, vec3(0.0)) * inv_volume * dt;
+            l_mu += max(real, vec3(0.0)) * inv_volume * dt;
+            t_real *= exp(-sigma_real * dt);
+#if OBJECT_COVERAGE
             // u_sigma_object holds O's coverage: the share of a footprint it closes.
-            t_rho *= exp(-sigma_real * dt) * (1.0 - sigma_object);
+            t_object *= 1.0 - sigma_object;
 #else
-            t_rho *= exp(-(sigma_real + sigma_object) * dt);
+            t_object *= exp(-sigma_object * dt);
 #endif
-            t_mu *= exp(-sigma_real * dt);
             t += dt;
         }
         // Past the volume the environment: what each trace lets through of it
         // (O's shadow of the sky is the difference).
         vec3 sky = environment_radiance(d);
-        l_rho += t_rho * sky;
-        l_mu += t_mu * sky;
+        l_rho += t_real * t_object * sky;
+        l_mu += t_real * sky;
         e_rho += u_cones[k].w * l_rho;
         e_mu += u_cones[k].w * l_mu;
     }
