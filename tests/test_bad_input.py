@@ -450,6 +450,17 @@ def test_other_settings_out_of_range(cli, tmp_path, key, value):
     assert line.startswith(f"deltafield: error: {path}:{line_of(path, f'{key} =')}: settings.{key}: ")
 
 
+@pytest.mark.parametrize("key,value", [("dvct_environment_sources", -1), ("dvct_environment_sources", 17),
+                                       ("dvct_environment_sources", 2.5), ("dvct_environment_sources", "four"),
+                                       ("dvct_object_opacity", "solid"), ("dvct_cones", 7)])
+def test_dvct_settings_out_of_range(cli, tmp_path, key, value):
+    doc = base()
+    doc["settings"]["method"] = "dvct"
+    doc["settings"][key] = value
+    line, path = run_bad_doc(cli, tmp_path, doc)
+    assert line.startswith(f"deltafield: error: {path}:{line_of(path, f'{key} =')}: settings.{key}: ")
+
+
 def test_blocked_bounce_without_object_occlusion(cli, tmp_path):
     doc = base()
     doc["settings"]["blocked_bounce"] = True

@@ -76,6 +76,42 @@ def test_point_lights_carry_the_whole_sphere(tmp_path):
     np.testing.assert_allclose(sum(x.irradiance_w_m2 for x in lights), total, rtol=1e-9)
 
 
+def _binned_total(light):
+    radiance, omega = light.world_latlong()
+    return (radiance * omega[..., None]).sum(axis=(0, 1))
+
+
+def test_compact_sources_take_the_sun_out_and_keep_the_energy(tmp_path):
+    light = env.load_environment(write_hdr(tmp_path / "sky.hdr", sky_with_sun()), scale=1.5)
+    half = env.cone_half_angle_rad(32)
+    lights, rest = light.compact_sources(4, half)
+    assert len(lights) == 1  # one compact patch: the sun; the uniform sky is no source
+    radiance, omega = light.world_latlong()
+    # exactly the environment's light, split between the two
+    np.testing.assert_allclose(lights[0].irradiance_w_m2 + _binned_total(rest), _binned_total(light), rtol=1e-12)
+    # the light travels away from the sun's texel, and carries nearly all of it
+    sun_dir = env.latlong_directions(64, 32)[4, 40]
+    assert float(-lights[0].direction_world @ sun_dir) > math.cos(math.radians(4.0))
+    above_sky = (np.maximum(radiance - 1.5 * 0.5, 0.0) * omega[..., None]).sum(axis=(0, 1))
+    np.testing.assert_allclose(lights[0].irradiance_w_m2, above_sky, rtol=1e-6)
+    # what is left is the sky, without the sun
+    np.testing.assert_allclose(rest.radiance_w_m2_sr, 1.5 * 0.5, rtol=1e-6)
+    # none asked for: nothing taken, the bins as they were
+    none, same = light.compact_sources(0, half)
+    assert none == [] and np.array_equal(same.radiance_w_m2_sr, radiance)
+
+
+def test_compact_sources_brightest_first_and_a_uniform_sky_has_none(tmp_path):
+    image = sky_with_sun()
+    image[20, 10] = (400.0, 400.0, 400.0)  # below the first sun, brighter
+    light = env.load_environment(write_hdr(tmp_path / "two.hdr", image))
+    lights, _ = light.compact_sources(4, env.cone_half_angle_rad(16))
+    assert len(lights) == 2 and lights[0].irradiance_w_m2.sum() > lights[1].irradiance_w_m2.sum()
+    assert len(light.compact_sources(1, env.cone_half_angle_rad(16))[0]) == 1
+    uniform = env.load_environment(write_hdr(tmp_path / "uniform.hdr", np.full((32, 64, 3), 0.7, np.float32)))
+    assert uniform.compact_sources(4, env.cone_half_angle_rad(16))[0] == []
+
+
 def _toml_scene(folder, **light):
     cv2.imwrite(str(folder / "photo.png"), np.full((36, 48, 3), 128, np.uint8))
     doc = {
@@ -132,6 +168,9 @@ def test_point_light_methods_get_the_median_cut(tmp_path, ctx):
     with open_renderer(scene, ctx) as renderer:
         assert len(renderer.scene.lights) == 4 and renderer.scene.environment is None
     with open_renderer(scene.with_settings(method="dvct", environment_lights=16), ctx) as renderer:
+        # the sun taken out as one shadow-mapped light, the sky left to the cones
+        assert len(renderer.scene.lights) == 1 and isinstance(renderer.scene.environment, env.BinnedEnvironment)
+    with open_renderer(scene.with_settings(method="dvct", dvct_environment_sources=0), ctx) as renderer:
         assert renderer.scene.lights == [] and renderer.scene.environment is not None
 
 
@@ -301,7 +340,7 @@ def test_turning_the_environment_moves_the_shadow_and_a_full_turn_gives_it_back(
         renderer.render_frame()
         first = renderer.read("composite")
         renderer.set_lights([], scene.environment.rotated(90.0))
-        assert len(renderer.scene.lights) == (4 if method == "dr" else 0)
+        assert len(renderer.scene.lights) == (4 if method == "dr" else 1)  # dvct: the sun taken out
         renderer.render_frame()
         turned = renderer.read("composite")
         renderer.set_lights([], scene.environment.rotated(360.0))

@@ -114,14 +114,13 @@ def atlas_pixels(lpv_resolution: int) -> tuple[int, int]:
 
 
 def light_count(scene) -> int:
-    """The lights a renderer of the scene's method draws (an environment light
-    becomes ``environment_lights`` of them for the methods that need points)."""
+    """At most the lights a renderer of the scene's method draws (with those it
+    makes of an environment light: Renderer.environment_light_count)."""
     from .methods.registry import get_method
 
     count = len(scene.lights)
-    if getattr(scene, "environment", None) is not None and \
-            not getattr(get_method(scene.settings.method).renderer, "reads_environment", False):
-        count += scene.settings.environment_lights
+    if getattr(scene, "environment", None) is not None:
+        count += get_method(scene.settings.method).renderer.environment_light_count(scene.settings)
     return count
 
 

@@ -80,8 +80,19 @@ class Renderer:
     method: ClassVar[str]  # set by @register
     composite_variant: ClassVar[CompositeVariant]
     # False: an environment light becomes settings.environment_lights directional
-    # lights (median cut) at set-up; True: the method reads scene.environment itself.
+    # lights (median cut) at set-up; True: the method reads scene.environment itself
+    # (what split_environment leaves of it).
     reads_environment: ClassVar[bool] = False
+
+    def split_environment(self, environment) -> tuple[list, object | None]:
+        """(directional lights, the environment the method reads, or None): by
+        default its median cut into ``environment_lights`` lights and nothing left."""
+        return environment.point_lights(self.scene.settings.environment_lights), None
+
+    @classmethod
+    def environment_light_count(cls, settings) -> int:
+        """At most how many lights :meth:`split_environment` makes (limits.py's estimate)."""
+        return settings.environment_lights
 
     def __init__(self, scene: Scene, ctx=None):
         self._owns_context = ctx is None
@@ -94,13 +105,12 @@ class Renderer:
         self.composite_pass = CompositePass.shared(self.ctx)
         # The renderer's own copy: moving lights or O never changes the caller's scene.
         self.scene = copy.copy(scene)
-        # The methods that need point lights get the environment's median cut after the
-        # scene's own lights; set_lights keeps the two apart.
+        # The lights the method makes of an environment come after the scene's own
+        # lights; set_lights keeps the two apart.
         self._point_light_count = len(scene.lights)
-        if scene.environment is not None and not self.reads_environment:
-            self.scene.lights = list(scene.lights) + scene.environment.point_lights(
-                scene.settings.environment_lights)
-            self.scene.environment = None
+        if scene.environment is not None:
+            from_environment, self.scene.environment = self.split_environment(scene.environment)
+            self.scene.lights = list(scene.lights) + from_environment
         self.detail: dict = {}  # per-frame figures beyond the stages (a method's own)
         self._set_up()
         self.registration = self._prepare_photo()
@@ -379,21 +389,21 @@ class Renderer:
         scene's): their views, the static part rebuilt, the photo re-rendered
         where it is a render of the real scene. A method that reads the
         environment itself is set up again for a new one (its surfels and
-        prefiltered sky follow it); the others get its median cut anew, and keep
-        the current one's when none is given."""
+        prefiltered sky follow it); every method splits it anew
+        (:meth:`split_environment`), and keeps the current split when none is given."""
         lights = list(lights)
-        if environment is not None and self.reads_environment:
-            self._release_objects()
-            self.scene.lights, self.scene.environment = lights, environment
-            self._point_light_count = len(lights)
-            self._set_up()
-            if self.scene.render_background:
-                self._set_background(self.render_real_scene())
-            return
-        if environment is not None:
-            from_environment = environment.point_lights(self.scene.settings.environment_lights)
-        else:
+        if environment is None:
             from_environment = self.scene.lights[self._point_light_count:]
+        else:
+            from_environment, remaining = self.split_environment(environment)
+            if self.reads_environment:
+                self._release_objects()
+                self.scene.lights, self.scene.environment = lights + from_environment, remaining
+                self._point_light_count = len(lights)
+                self._set_up()
+                if self.scene.render_background:
+                    self._set_background(self.render_real_scene())
+                return
         self._point_light_count = len(lights)
         self.change_real_scene(lights=lights + list(from_environment))
 

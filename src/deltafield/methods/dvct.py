@@ -86,13 +86,23 @@ def environment_texture(ctx, environment, cone_count: int):
 
 
 @register("dvct", settings=("vpl_offset_cells", "dvct_cones", "dvct_start_cells", "dvct_gather_scale",
-                            "dvct_object_opacity"),
+                            "dvct_object_opacity", "dvct_environment_sources"),
           help="delta voxel cone tracing: dr's shadows plus the indirect delta (O's bounce, the bounce it "
                "removes and the bounce it blocks) gathered by cones through the real scene's and the delta's "
                "volumes")
 class DVCTRenderer(RSMInjection, DRRenderer):
     split_object_vpls = True
     reads_environment = True
+
+    def split_environment(self, environment):
+        """The environment's compact sources as shadow-mapped lights (their
+        shadows and bounce as a point light's), the rest for the cones."""
+        s = self.scene.settings
+        return environment.compact_sources(s.dvct_environment_sources, cone_half_angle_rad(s.dvct_cones))
+
+    @classmethod
+    def environment_light_count(cls, settings) -> int:
+        return settings.dvct_environment_sources
 
     def set_up_method(self) -> None:
         ctx, s, grid = self.ctx, self.scene.settings, self.grid

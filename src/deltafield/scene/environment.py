@@ -35,10 +35,33 @@ from .model import DirectionalLight
 PREFILTER_SIZE = (128, 64)
 # Bins the probe's pixels are gathered into before prefiltering (energy-conserving).
 BIN_SIZE = (256, 128)
+# A bin this many times brighter than the cone-averaged radiance about it is
+# detail the cones cannot resolve (a lamp, a window, the sun): dvct takes such
+# sources out as shadow-mapped lights (compact_sources). On the Grace probe the
+# bins so marked hold 0.90 / 0.88 / 0.85 of a floor's irradiance at 2 / 4 / 8
+# (docs/radiometry.md): the choice barely matters.
+COMPACT_CONTRAST = 4.0
+
+
+class _Prefiltering:
+    """What the cones read of a light given by :meth:`world_latlong`."""
+
+    def prefiltered_latlong(self, half_angle_rad: float, size=PREFILTER_SIZE) -> np.ndarray:
+        """(H, W, 3) mean radiance over the cone of ``half_angle_rad`` about each
+        texel's direction: what a cone of that aperture sees of the environment
+        (kept per aperture: a renderer set up again when O moves asks again)."""
+        key = (float(half_angle_rad), tuple(size))
+        if key not in self._prefiltered:
+            self._prefiltered[key] = prefilter(*self.world_latlong(), half_angle_rad, size)
+        return self._prefiltered[key]
+
+    @cached_property
+    def _prefiltered(self) -> dict:
+        return {}
 
 
 @dataclass(frozen=True, eq=False)
-class EnvironmentLight:
+class EnvironmentLight(_Prefiltering):
     """``image_rgb`` (H, W, 3) linear radiance as stored in the file, seen through
     ``mapping`` (a ProbeMapping); the light is ``scale`` times it."""
 
@@ -92,19 +115,6 @@ class EnvironmentLight:
             radiance[empty] = self.radiance(dirs.reshape(-1, 3)[empty])
         return radiance.reshape(h, w, 3), bin_omega
 
-    def prefiltered_latlong(self, half_angle_rad: float, size=PREFILTER_SIZE) -> np.ndarray:
-        """(H, W, 3) mean radiance over the cone of ``half_angle_rad`` about each
-        texel's direction: what a cone of that aperture sees of the environment
-        (kept per aperture: a renderer set up again when O moves asks again)."""
-        key = (float(half_angle_rad), tuple(size))
-        if key not in self._prefiltered:
-            self._prefiltered[key] = prefilter(*self.world_latlong(), half_angle_rad, size)
-        return self._prefiltered[key]
-
-    @cached_property
-    def _prefiltered(self) -> dict:
-        return {}
-
     def rotated(self, degrees: float) -> "EnvironmentLight":
         """The same light turned by ``degrees`` about world +y (the probe's
         ``rotate_deg`` convention: positive turns +z towards +x)."""
@@ -120,6 +130,93 @@ class EnvironmentLight:
         result = sample_probe(self.scale * np.asarray(self.image_rgb, dtype=np.float64), self.mapping, count,
                               self.min_elevation_deg, self.source)
         return list(result.lights)
+
+    def compact_sources(self, count: int, half_angle_rad: float) -> tuple[list[DirectionalLight], "BinnedEnvironment"]:
+        """(directional lights, the rest): the ``count`` strongest light sources
+        too small for cones of ``half_angle_rad`` to resolve, taken out as
+        directional lights, and the environment without them.
+
+        A source is a connected patch (columns wrap) of bins brighter than
+        COMPACT_CONTRAST times the cone-averaged radiance about them. Each bin
+        of it gives its radiance above the patch's background (the mean of the
+        bins just around the patch; times its solid angle) to the light, whose
+        direction is the energy-weighted mean of its bins', and keeps the
+        background: the two add up to the environment exactly. The
+        strongest patch first; equal ones in bin order (deterministic)."""
+        key = (int(count), float(half_angle_rad))
+        if key not in self._split:
+            self._split[key] = _split_compact(*self.world_latlong(), count, half_angle_rad, self.source)
+        return self._split[key]
+
+    @cached_property
+    def _split(self) -> dict:
+        return {}
+
+
+@dataclass(frozen=True, eq=False)
+class BinnedEnvironment(_Prefiltering):
+    """An environment given as radiance on the world lat-long bins (what is left
+    of an EnvironmentLight once its compact sources are taken out)."""
+
+    radiance_w_m2_sr: np.ndarray  # (H, W, 3)
+    omega_sr: np.ndarray  # (H, W)
+    source: str = "<environment>"
+
+    def world_latlong(self, size=BIN_SIZE) -> tuple[np.ndarray, np.ndarray]:
+        if tuple(size) != self.radiance_w_m2_sr.shape[1::-1]:
+            raise ValueError(f"BinnedEnvironment: bins are {self.radiance_w_m2_sr.shape[1::-1]}, asked for {size}")
+        return self.radiance_w_m2_sr, self.omega_sr
+
+
+def _split_compact(radiance, omega, count: int, half_angle_rad: float, source: str):
+    h, w = omega.shape
+    if count <= 0:
+        return [], BinnedEnvironment(radiance, omega, source)
+    around = prefilter(radiance, omega, half_angle_rad, size=(w, h))
+    core = radiance.mean(axis=2) > COMPACT_CONTRAST * around.mean(axis=2)
+    # Grown by one bin: a source's edge, spread by the binning, goes with it.
+    wide = core | np.roll(core, 1, axis=1) | np.roll(core, -1, axis=1)  # columns wrap
+    compact = wide.copy()
+    compact[1:] |= wide[:-1]
+    compact[:-1] |= wide[1:]
+    dirs = latlong_directions(w, h)
+    patches = []
+    seen = np.zeros_like(compact)
+    for r0, c0 in zip(*np.nonzero(compact)):
+        if seen[r0, c0]:
+            continue
+        seen[r0, c0] = True
+        stack, members, ring = [(r0, c0)], [], set()
+        while stack:
+            r, c = stack.pop()
+            members.append((r, c))
+            for dr in (-1, 0, 1):
+                for dc in (-1, 0, 1):
+                    rr, cc = r + dr, (c + dc) % w
+                    if not 0 <= rr < h:
+                        continue
+                    if not compact[rr, cc]:
+                        ring.add((rr, cc))
+                    elif not seen[rr, cc]:
+                        seen[rr, cc] = True
+                        stack.append((rr, cc))
+        rows, cols = np.array(members).T
+        ring_rows, ring_cols = np.array(sorted(ring)).T
+        # The patch's background: the mean radiance of the bins just around it.
+        background = (radiance[ring_rows, ring_cols] * omega[ring_rows, ring_cols, None]).sum(axis=0) \
+            / omega[ring_rows, ring_cols].sum()
+        excess = np.maximum(radiance[rows, cols] - background, 0.0) * omega[rows, cols, None]  # W/m^2 per bin
+        patches.append((float(excess.mean(axis=1).sum()), len(patches), rows, cols, background, excess))
+    patches.sort(key=lambda p: (-p[0], p[1]))
+    lights, rest = [], radiance.copy()
+    for energy, _, rows, cols, background, excess in patches[:count]:
+        if energy <= 0.0:
+            break
+        towards = (excess.mean(axis=1)[:, None] * dirs[rows, cols]).sum(axis=0)
+        towards /= np.linalg.norm(towards)
+        lights.append(DirectionalLight(direction_world=-towards, irradiance_w_m2=excess.sum(axis=0)))
+        rest[rows, cols] = np.minimum(radiance[rows, cols], background)
+    return lights, BinnedEnvironment(rest, omega, source)
 
 
 def load_environment(path, model: str = "latlong", scale: float = 1.0, rotate_deg: float = 0.0,

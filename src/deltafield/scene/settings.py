@@ -90,6 +90,11 @@ class Settings:
     environment_lights: int = setting(
         16, "the methods that need point lights (all but `dvct`) get the environment light median-cut into this "
         "many directional lights, each with its own shadow maps", ge=1, le=4096)
+    dvct_environment_sources: int = setting(
+        4, "`dvct` takes up to this many compact bright sources (lamps, windows, the sun: patches of the environment "
+        "brighter than 4x the cone-averaged radiance about them) out of an environment light as shadow-mapped "
+        "directional lights, whose crisp shadows and bounce the cones would blur; the rest of the environment stays "
+        "with the cones (scene/environment.py: compact_sources; docs/evaluation.md measures 0-8)", ge=0, le=16)
     dvct_object_opacity: Literal["coverage", "extinction"] = setting(
         "coverage", "how `dvct`'s cones read O's cells (filled inside): `coverage` lets a footprint through by the "
         "share O leaves open, which holds for a solid O (an opaque ball under a sky: 1.1-1.3x the blocked "
