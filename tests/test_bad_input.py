@@ -260,6 +260,21 @@ def test_spot_inner_exceeds_outer(cli, tmp_path):
     assert str(path) in line and "lights[1].inner_deg" in line
 
 
+@pytest.mark.parametrize("value", [-1.0, 25.0, float("nan"), "5", True])
+def test_directional_angular_radius_out_of_range(cli, tmp_path, value):
+    doc = base()
+    doc["lights"][0]["angular_radius_deg"] = value
+    line, path = run_bad_doc(cli, tmp_path, doc)
+    assert str(path) in line and "lights[0].angular_radius_deg" in line
+
+
+def test_spot_lights_have_no_angular_radius(cli, tmp_path):
+    doc = base()
+    doc["lights"][1]["angular_radius_deg"] = 2.0
+    line, path = run_bad_doc(cli, tmp_path, doc)
+    assert str(path) in line and "angular_radius_deg" in line
+
+
 # -- camera -----------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("key,value", [("fx", 0.0), ("fx", -56.0), ("fy", 0.0), ("fy", -1.0)])

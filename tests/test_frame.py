@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from deltafield.methods import open_renderer
-from deltafield.scene.demo import OBJECT_ALBEDO
+from deltafield.scene.demo import OBJECT_ALBEDO, demo_scene
 from deltafield.scene.model import Camera, MeshInstance, Settings, VolumeBounds
 from deltafield.scene.shapes import box_mesh
 from helpers import SMALL, TINY, demo, fresh_images, render, small_demo, translation
@@ -186,6 +186,53 @@ def test_umbra_removes_the_direct_light(ctx, method):
         renderer, images, _ = _frame(scene, ctx)
         ratio = -(images.delta_only - images.background)[umbra].mean() / lit_floor
         assert 1.0 < ratio < 1.3
+
+
+def _soft(scene, degrees):
+    scene.lights = [dataclasses.replace(light, angular_radius_deg=degrees) for light in scene.lights]
+    return scene
+
+
+def test_a_soft_light_gives_the_path_tracers_penumbra(ctx, mi):
+    from deltafield.reference.render import render_radiance
+
+    deltas = {}
+    for degrees in (0.0, 5.0):
+        scene = _soft(demo_scene(128, 96, Settings(method="dr", rsm_resolution=512)), degrees)
+        mu = render_radiance(scene, False, 32, max_depth=2)  # direct light only: the shadow
+        deltas["ref", degrees] = render_radiance(scene, True, 32, max_depth=2) - mu
+        scene.background_rgb, scene.render_background = mu, False
+        with open_renderer(scene, ctx) as renderer:
+            renderer.render_frame()
+            images = renderer.images()
+        deltas["gpu", degrees] = images.composite - images.background
+        real = ~images.mask
+
+    def error(a, b):
+        return np.abs(a - b)[real].sum() / np.abs(a)[real].sum()
+
+    soft_on_soft = error(deltas["ref", 5.0], deltas["gpu", 5.0])
+    crisp_on_soft = error(deltas["ref", 5.0], deltas["gpu", 0.0])
+    assert soft_on_soft < 0.75 * crisp_on_soft  # measured 0.087 against 0.149 at 160 x 120, 64 spp
+
+
+def test_a_soft_light_keeps_the_lit_floor_and_spreads_the_shadow_edge(ctx):
+    direct = {}
+    for degrees in (0.0, 4.0):
+        with open_renderer(_soft(demo_scene(160, 120, Settings(method="dr")), degrees), ctx) as renderer:
+            renderer.render_frame()
+            direct[degrees] = renderer.read("direct_irradiance").mean(axis=2)
+            real = ~renderer.images().mask
+    crisp, soft = direct[0.0], direct[4.0]
+    lit = real & (crisp > 0.5 * crisp[real].max())
+    # Far from any blocker the blocker search finds none: the same irradiance, bit for bit.
+    assert np.mean(soft[lit] == crisp[lit]) > 0.8
+    # Along the shadow's edge light reaches into the umbra and leaves the lit side: a penumbra,
+    # which only moves light about.
+    umbra_lit = real & (crisp == 0.0) & (soft > 0.05 * crisp[real].max())
+    lit_dimmed = lit & (soft < 0.95 * crisp)
+    assert umbra_lit.sum() > 30 and lit_dimmed.sum() > 30
+    assert soft[real].sum() == pytest.approx(crisp[real].sum(), rel=0.03)
 
 
 def test_spot_light_keeps_the_contact_shadow_of_a_small_cube(ctx):

@@ -115,6 +115,24 @@ def test_lambertian_quad_under_directional_light_is_albedo_e_over_pi(mi):
     np.testing.assert_allclose(img.reshape(-1, 3), np.broadcast_to(expected, (16 * 12, 3)), rtol=1e-4)
 
 
+def test_a_soft_directional_light_is_a_distant_disc_of_the_same_irradiance(mi):
+    from deltafield.reference.render import render_radiance
+
+    albedo = np.array([0.3, 0.5, 0.7])
+    irradiance = np.array([2.0, 3.0, 4.0])
+    travel = np.array([0.3, -1.0, 0.2])
+    travel /= np.linalg.norm(travel)
+    cam = Camera(16, 12, np.array([[40.0, 0, 7.5], [0, 40.0, 5.5], [0, 0, 1]]), np.zeros(5),
+                 look_at_world_to_camera([0.2, 1.0, 0.6], [0.0, 0.0, 0.0]))
+    expected = albedo * irradiance * (-travel[1]) / np.pi
+    for degrees in (1.0, 8.0):
+        scene = Scene(cam, np.zeros((12, 16, 3), np.float32), [mesh("floor", quad_mesh(4.0, 4.0), albedo=albedo)],
+                      [], [DirectionalLight(travel, irradiance, degrees)])
+        img = render_radiance(scene, include_synthetic=False, spp=64, max_depth=2)
+        # a disc of radius a: E cos over a spread of directions a wide, to within its solid angle's cos spread
+        np.testing.assert_allclose(img.reshape(-1, 3).mean(axis=0), expected, rtol=0.01)
+
+
 def test_spot_light_inverse_square_cosine_and_linear_falloff(mi):
     from deltafield.reference.render import render_radiance
 

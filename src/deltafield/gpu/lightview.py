@@ -21,6 +21,7 @@ class LightView:
     texel_area_m2: float  # directional only
     texel_tan_size: float  # spot only
     texel_size_m: float  # world size of a texel near the box, for shadow offsets
+    depth_span_m: float = 0.0  # directional only: metres from the map's near plane to its far one
 
 
 def _basis(forward: np.ndarray) -> np.ndarray:
@@ -54,7 +55,7 @@ def directional_view(light: DirectionalLight, box_lo, box_hi, scene_lo, scene_hi
     proj[2, 3] = -(z_far + z_near) / (z_far - z_near)
     proj[3, 3] = 1.0
     texel = 2.0 * half / res
-    return LightView(proj, basis, texel * texel, 0.0, texel)
+    return LightView(proj, basis, texel * texel, 0.0, texel, z_far - z_near)
 
 
 def spot_view(light: SpotLight, scene_lo, scene_hi, box_lo, box_hi, res: int) -> LightView:

@@ -68,8 +68,10 @@ def mitsuba_scene_dict(scene: Scene, include_synthetic: bool, *, max_depth: int 
             out[key] = mitsuba_mesh(mesh, key)
     if not scene.lights and scene.environment is None:
         raise InputError(f"{scene.source}: the scene has no lights")
+    bounds = [m.bounds_world() for m in scene.real + scene.synthetic]
+    lo, hi = np.min([b[0] for b in bounds], axis=0), np.max([b[1] for b in bounds], axis=0)
     for i, light in enumerate(scene.lights):
-        out[f"light_{i}"] = emitter_dict(light)
+        out[f"light_{i}"] = emitter_dict(light, 0.5 * (lo + hi), float(np.max(hi - lo)))
     if scene.environment is not None:
         out["environment"] = environment_dict(scene.environment)
     return out
@@ -319,7 +321,34 @@ def _two_sided_diffuse(mesh: MeshInstance) -> dict:
 # --------------------------------------------------------------------------- lights
 
 
-def emitter_dict(light) -> dict:
+# A soft directional light is a disc this many scene extents away: its direction
+# changes across the scene by under 1/1000 of a radian.
+SOFT_LIGHT_DISTANCE_EXTENTS = 1000.0
+
+
+def emitter_dict(light, scene_centre_world=(0.0, 0.0, 0.0), scene_extent_m: float = 1.0) -> dict:
+    """One light's emitter. A directional light with an angular radius a is a
+    distant disc (an area emitter facing the scene) of that angular radius and
+    radiance E / (pi sin^2 a), which gives a surface facing it the irradiance E."""
+    if isinstance(light, DirectionalLight) and light.angular_radius_deg > 0.0:
+        travel = np.asarray(_unit_list(light.direction_world, "directional light direction"))
+        alpha = math.radians(light.angular_radius_deg)
+        distance = SOFT_LIGHT_DISTANCE_EXTENTS * max(scene_extent_m, 1e-3)
+        centre = np.asarray(scene_centre_world, dtype=np.float64) - distance * travel
+        # Mitsuba's disk: unit radius in z = 0, emitting along +z; +z turned onto the travel direction.
+        helper = np.array([0.0, 1.0, 0.0]) if abs(travel[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+        x_axis = np.cross(helper, travel)
+        x_axis /= np.linalg.norm(x_axis)
+        y_axis = np.cross(travel, x_axis)
+        radius = distance * math.tan(alpha)
+        to_world = np.eye(4)
+        to_world[:3, 0], to_world[:3, 1], to_world[:3, 2] = radius * x_axis, radius * y_axis, travel
+        to_world[:3, 3] = centre
+        radiance = np.asarray(light.irradiance_w_m2, dtype=np.float64) / (math.pi * math.sin(alpha) ** 2)
+        import mitsuba as mi
+
+        return {"type": "disk", "to_world": mi.ScalarTransform4f(to_world.tolist()),
+                "emitter": {"type": "area", "radiance": _rgb(radiance)}}
     if isinstance(light, DirectionalLight):
         return {
             "type": "directional",

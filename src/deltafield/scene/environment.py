@@ -41,6 +41,9 @@ BIN_SIZE = (256, 128)
 # bins so marked hold 0.90 / 0.88 / 0.85 of a floor's irradiance at 2 / 4 / 8
 # (docs/radiometry.md): the choice barely matters.
 COMPACT_CONTRAST = 4.0
+# A source's disc (from its patch's solid angle) at most this wide: the scene
+# format's limit of a soft light.
+MAX_SOURCE_RADIUS_DEG = 20.0
 
 
 class _Prefiltering:
@@ -214,7 +217,12 @@ def _split_compact(radiance, omega, count: int, half_angle_rad: float, source: s
             break
         towards = (excess.mean(axis=1)[:, None] * dirs[rows, cols]).sum(axis=0)
         towards /= np.linalg.norm(towards)
-        lights.append(DirectionalLight(direction_world=-towards, irradiance_w_m2=excess.sum(axis=0)))
+        # A disc of the solid angle of the patch's bright core (before it was grown):
+        # its shadows get the source's penumbra.
+        core_sr = float((omega[rows, cols] * core[rows, cols]).sum())
+        radius_deg = math.degrees(math.acos(max(1.0 - core_sr / (2.0 * math.pi), -1.0)))
+        lights.append(DirectionalLight(direction_world=-towards, irradiance_w_m2=excess.sum(axis=0),
+                                       angular_radius_deg=min(radius_deg, MAX_SOURCE_RADIUS_DEG)))
         rest[rows, cols] = np.minimum(radiance[rows, cols], background)
     return lights, BinnedEnvironment(rest, omega, source)
 

@@ -233,7 +233,7 @@ def _mesh_appearance(mesh, n_vertices: int):
 def lights_from_spec(spec, resolve, field: str, source: str):
     if spec.type == "directional":
         direction = unit_vector(spec.direction, f"{source}: {field}.direction")
-        return [DirectionalLight(direction, np.array(spec.irradiance))]
+        return [DirectionalLight(direction, np.array(spec.irradiance), float(spec.angular_radius_deg))]
     if spec.type == "spot":
         if spec.inner_deg > spec.outer_deg:
             raise InputError(f"{source}: {field}.inner_deg: must not exceed outer_deg")

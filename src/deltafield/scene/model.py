@@ -89,6 +89,9 @@ class MeshInstance:
 class DirectionalLight:
     direction_world: np.ndarray  # unit vector along which the light travels
     irradiance_w_m2: np.ndarray  # (3,) on a surface perpendicular to the direction
+    # Seen from the scene the light is a disc of this angular radius (the sun: 0.27;
+    # a window a metre away: several degrees), so its shadows have penumbrae; 0: a point.
+    angular_radius_deg: float = 0.0
 
 
 @dataclass(frozen=True)

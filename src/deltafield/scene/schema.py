@@ -109,6 +109,9 @@ class DirectionalSpec(Strict):
     type: Literal["directional"]
     direction: Vec3  # travel direction
     irradiance: RGB  # W/m^2
+    # a disc seen from the scene, for soft shadows (docs/scene-format.md; the shadow maps' penumbra model
+    # holds for small discs: 20 degrees at most)
+    angular_radius_deg: Annotated[float, Field(strict=True, ge=0.0, le=20.0)] = 0.0
 
 
 class SpotSpec(Strict):

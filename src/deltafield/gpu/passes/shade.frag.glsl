@@ -11,8 +11,59 @@ uniform float u_normal_offset_slope_m;  // plus this much times (1 - cos) toward
 // spot's perspective depth is so non-linear (near plane 1/1000 of far) that a
 // constant bias there spans centimetres and erases contact shadows.
 uniform float u_depth_bias_m;
+// Soft light (a directional light of angular radius a; docs/radiometry.md): the
+// map without comparison for the blocker search, and the map's geometry.
+uniform sampler2D u_depth_raw;
+uniform float u_tan_radius;      // tan a; 0: a point, the hard test
+uniform float u_depth_span_m;    // metres per unit of window depth
+uniform float u_map_size_m;      // the map's edge in metres
+uniform mat3 u_light_basis;      // rows: right, up, forward (travel) of the light's map
+
+const int BLOCKER_TAPS = 16;
+const int FILTER_TAPS = 32;
+const float MAX_SEARCH_TEXELS = 48.0;
 
 layout(location = 0) out vec4 out_irradiance;
+
+// Tap i of count on the unit disc: a golden-angle spiral, the same every frame.
+vec2 disc_tap(int i, int count) {
+    float r = sqrt((float(i) + 0.5) / float(count));
+    float a = float(i) * 2.39996323;
+    return r * vec2(cos(a), sin(a));
+}
+
+// Percentage-closer soft shadow of a disc light: the blockers' mean distance
+// over the disc of map that can hold them sets the penumbra, d tan a, and the
+// comparisons are averaged over a disc that wide. Each tap compares against the
+// receiver's own plane there (its depth slope from the normal), so a tilted
+// receiver does not shadow itself across a wide kernel.
+float soft_visibility(vec3 coord, vec3 n) {
+    vec3 n_light = u_light_basis * n;
+    vec2 slope = -n_light.xy / min(n_light.z, -0.1);  // metres of depth per metre across the map
+    float res = float(textureSize(u_depth_raw, 0).x);
+    float texel_m = u_map_size_m / res;
+    // A blocker at depth d (metres in front of the receiver) shades within d tan a of it.
+    float search_m = min(coord.z * u_depth_span_m * u_tan_radius, MAX_SEARCH_TEXELS * texel_m);
+    float blocker_sum = 0.0;
+    int blockers = 0;
+    for (int i = 0; i < BLOCKER_TAPS; ++i) {
+        vec2 offset_m = search_m * disc_tap(i, BLOCKER_TAPS);
+        float plane = coord.z + dot(slope, offset_m) / u_depth_span_m;
+        float depth = textureLod(u_depth_raw, coord.xy + offset_m / u_map_size_m, 0.0).r;
+        if (depth < plane) { blocker_sum += depth; ++blockers; }
+    }
+    if (blockers == 0) return texture(u_shadow_map, coord);
+    float distance_m = max(coord.z - blocker_sum / float(blockers), 0.0) * u_depth_span_m;
+    float radius_m = distance_m * u_tan_radius;
+    if (radius_m < 0.5 * texel_m) return texture(u_shadow_map, coord);
+    float lit = 0.0;
+    for (int i = 0; i < FILTER_TAPS; ++i) {
+        vec2 offset_m = radius_m * disc_tap(i, FILTER_TAPS);
+        float plane = coord.z + dot(slope, offset_m) / u_depth_span_m;
+        lit += texture(u_shadow_map, vec3(coord.xy + offset_m / u_map_size_m, plane));
+    }
+    return lit / float(FILTER_TAPS);
+}
 
 float visibility(vec3 pos_world, vec3 n, vec3 towards_light, float cos_in) {
     float offset_m = u_normal_offset_m + u_normal_offset_slope_m * (1.0 - cos_in);
@@ -21,7 +72,8 @@ float visibility(vec3 pos_world, vec3 n, vec3 towards_light, float cos_in) {
     vec3 ndc = clip.xyz / clip.w;
     if (any(greaterThan(abs(ndc.xy), vec2(1.0)))) return 1.0;   // outside the map: unshadowed
     vec3 coord = ndc * 0.5 + 0.5;
-    return texture(u_shadow_map, coord);
+    if (u_tan_radius <= 0.0) return texture(u_shadow_map, coord);
+    return soft_visibility(coord, n);
 }
 
 void main() {

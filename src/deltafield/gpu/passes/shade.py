@@ -3,6 +3,9 @@ G-buffer pixel, summed over lights by additive blending."""
 
 from __future__ import annotations
 
+import numpy as np
+
+from ...scene.model import DirectionalLight
 from .. import programs
 from ..lightview import set_light_uniforms
 from .base import RenderPass, colour_target
@@ -24,6 +27,11 @@ class ShadePass(RenderPass):
         super().__init__(ctx)
         self.prog = programs.program(ctx, "shade", ("vert", "frag"), vertex="fullscreen")
         self.vao = ctx.vertex_array(self.prog, [])
+        import moderngl
+
+        # The shadow map read as depth, not compared (a soft light's blocker search).
+        self.raw_depth = ctx.sampler(filter=(moderngl.NEAREST, moderngl.NEAREST), repeat_x=False, repeat_y=False,
+                                     compare_func="")
 
     def make_target(self, size, label: str = "direct_irradiance"):
         return colour_target(self.ctx, size, label)
@@ -55,5 +63,16 @@ class ShadePass(RenderPass):
         prog["u_normal_offset_m"].value = NORMAL_OFFSET_TEXELS * view.texel_size_m
         prog["u_normal_offset_slope_m"].value = NORMAL_OFFSET_SLOPE_TEXELS * view.texel_size_m
         prog["u_depth_bias_m"].value = DEPTH_BIAS_TEXELS * view.texel_size_m
+        soft = isinstance(light, DirectionalLight) and light.angular_radius_deg > 0.0
+        prog["u_tan_radius"].value = float(np.tan(np.radians(light.angular_radius_deg))) if soft else 0.0
+        if soft:
+            shadow_map.use(3)
+            self.raw_depth.use(3)
+            prog["u_depth_raw"].value = 3
+            prog["u_depth_span_m"].value = float(view.depth_span_m)
+            prog["u_map_size_m"].value = float(view.texel_size_m * shadow_map.size[0])
+            prog["u_light_basis"].write(view.basis.T.astype("f4").tobytes())  # as rsm.py: rows -> GLSL rows
         self.vao.render(moderngl.TRIANGLES, vertices=3)
+        if soft:
+            self.raw_depth.clear(3)
         ctx.disable(moderngl.BLEND)
