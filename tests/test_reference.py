@@ -99,37 +99,34 @@ def test_find_libllvm_picks_the_newest_recent_enough(tmp_path, monkeypatch):
 # --------------------------------------------------------------------------- Mitsuba renders (the mi fixture)
 
 
+FLOOR_ALBEDO = np.array([0.3, 0.5, 0.7])
+FLOOR_IRRADIANCE = np.array([2.0, 3.0, 4.0])
+FLOOR_TRAVEL = np.array([0.3, -1.0, 0.2]) / np.linalg.norm([0.3, -1.0, 0.2])
+
+
+def _lit_floor(angular_radius_deg: float = 0.0) -> Scene:
+    """A 4 m grey-ish quad seen from above, lit by one directional light."""
+    cam = Camera(16, 12, np.array([[40.0, 0, 7.5], [0, 40.0, 5.5], [0, 0, 1]]), np.zeros(5),
+                 look_at_world_to_camera([0.2, 1.0, 0.6], [0.0, 0.0, 0.0]))
+    return Scene(cam, np.zeros((12, 16, 3), np.float32), [mesh("floor", quad_mesh(4.0, 4.0), albedo=FLOOR_ALBEDO)],
+                 [], [DirectionalLight(FLOOR_TRAVEL, FLOOR_IRRADIANCE, angular_radius_deg)])
+
+
 def test_lambertian_quad_under_directional_light_is_albedo_e_over_pi(mi):
     from deltafield.reference.render import render_radiance
 
-    albedo = np.array([0.3, 0.5, 0.7])
-    irradiance = np.array([2.0, 3.0, 4.0])
-    travel = np.array([0.3, -1.0, 0.2])
-    travel /= np.linalg.norm(travel)
-    cam = Camera(16, 12, np.array([[40.0, 0, 7.5], [0, 40.0, 5.5], [0, 0, 1]]), np.zeros(5),
-                 look_at_world_to_camera([0.2, 1.0, 0.6], [0.0, 0.0, 0.0]))
-    scene = Scene(cam, np.zeros((12, 16, 3), np.float32), [mesh("floor", quad_mesh(4.0, 4.0), albedo=albedo)], [],
-                  [DirectionalLight(travel, irradiance)])
-    img = render_radiance(scene, include_synthetic=False, spp=4, max_depth=2)  # direct light only
-    expected = albedo * irradiance * (-travel[1]) / np.pi
+    img = render_radiance(_lit_floor(), include_synthetic=False, spp=4, max_depth=2)  # direct light only
+    expected = FLOOR_ALBEDO * FLOOR_IRRADIANCE * (-FLOOR_TRAVEL[1]) / np.pi
     np.testing.assert_allclose(img.reshape(-1, 3), np.broadcast_to(expected, (16 * 12, 3)), rtol=1e-4)
 
 
 def test_a_soft_directional_light_is_a_distant_disc_of_the_same_irradiance(mi):
     from deltafield.reference.render import render_radiance
 
-    albedo = np.array([0.3, 0.5, 0.7])
-    irradiance = np.array([2.0, 3.0, 4.0])
-    travel = np.array([0.3, -1.0, 0.2])
-    travel /= np.linalg.norm(travel)
-    cam = Camera(16, 12, np.array([[40.0, 0, 7.5], [0, 40.0, 5.5], [0, 0, 1]]), np.zeros(5),
-                 look_at_world_to_camera([0.2, 1.0, 0.6], [0.0, 0.0, 0.0]))
-    expected = albedo * irradiance * (-travel[1]) / np.pi
+    expected = FLOOR_ALBEDO * FLOOR_IRRADIANCE * (-FLOOR_TRAVEL[1]) / np.pi
     for degrees in (1.0, 8.0):
-        scene = Scene(cam, np.zeros((12, 16, 3), np.float32), [mesh("floor", quad_mesh(4.0, 4.0), albedo=albedo)],
-                      [], [DirectionalLight(travel, irradiance, degrees)])
-        img = render_radiance(scene, include_synthetic=False, spp=64, max_depth=2)
-        # a disc of radius a: E cos over a spread of directions a wide, to within its solid angle's cos spread
+        img = render_radiance(_lit_floor(degrees), include_synthetic=False, spp=64, max_depth=2)
+        # a disc of radius a gives E cos, to within its directions' spread of cos
         np.testing.assert_allclose(img.reshape(-1, 3).mean(axis=0), expected, rtol=0.01)
 
 
