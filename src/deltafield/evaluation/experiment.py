@@ -56,7 +56,8 @@ class Plan:
         ("dvct", ()), ("dvct 9 cones", (("dvct_cones", 9),)), ("dvct 16 cones", (("dvct_cones", 16),)),
         ("dvct 64 cones", (("dvct_cones", 64),)),
         ("dvct full-res gather", (("dvct_gather_scale", 1),)), ("dvct volume x8", (("volume_scale", 8.0),)),
-        ("dvct 64^3", (("lpv", 64),)), ("dvct extinction", (("dvct_object_opacity", "extinction"),)))
+        ("dvct 64^3", (("lpv", 64),)), ("dvct extinction", (("dvct_object_opacity", "extinction"),)),
+        ("dvct no sources", (("dvct_environment_sources", 0),)))
 
     def __post_init__(self):
         if self.lpv not in self.lpv_resolutions or self.steps not in self.propagation_steps:
@@ -78,10 +79,65 @@ def _sums(delta: np.ndarray, real: np.ndarray) -> dict:
     return {"sum": float(delta[real].mean(axis=1).sum()), "abs_sum": float(np.abs(delta[real].mean(axis=1)).sum())}
 
 
+@dataclass(frozen=True)
+class SweepRun:
+    """One run of the sweep: a row of the results. ``config``: its settings
+    (:func:`.runs.configured`'s keywords beside the plan's), ``extra``: the
+    row's fields beside the scores, ``keep``: the name its delta is kept under
+    for the figures (None: not kept)."""
+
+    label: str
+    method: str
+    setting: str
+    config: tuple = ()
+    extra: tuple = ()
+    keep: str | None = None
+
+
+def sweep_runs(p: Plan) -> list[SweepRun]:
+    """The runs of the sweep that depend on nothing but the scene (every row
+    before the equal-time duel), in the order of the rows: dr first (the
+    others' indirect error needs its delta). Each is one task of a ``--ray``
+    evaluation."""
+    out = [SweepRun("dr", "dr", "", keep="dr")]
+    for n in p.dir_vpls:
+        out.append(SweepRun(f"dir {n} VPLs", "dir", f"{n} VPLs", (("vpls", n),), (("vpls", n),),
+                            f"dir {n}" if n == p.shown_vpls else None))
+    for occlusion, tag in ((True, "dlpv"), (False, "dlpv paper")):
+        for lpv in p.lpv_resolutions:
+            for steps in p.propagation_steps:
+                config = (("lpv", lpv), ("steps", steps), ("occlusion", occlusion))
+                out.append(SweepRun(f"{tag} {lpv}^3 {steps} steps", "dlpv", f"{lpv}^3/{steps}", config, config,
+                                    tag if lpv == p.lpv and steps == p.steps else None))
+        sm_tag = "dlpv_sm" if occlusion else "dlpv_sm paper"
+        out.append(SweepRun(f"{sm_tag} {p.lpv}^3 {p.steps} steps", "dlpv_sm", f"{p.lpv}^3/{p.steps}",
+                            (("steps", p.steps), ("occlusion", occlusion)),
+                            (("lpv", p.lpv), ("steps", p.steps), ("occlusion", occlusion)), f"{tag}_sm"))
+    # Delta cone tracing, at its defaults and the sweep.
+    for label, setting in p.dvct:
+        out.append(SweepRun(label, "dvct", ", ".join(f"{k} {v}" for k, v in setting), tuple(setting), tuple(setting),
+                            "dvct" if label == "dvct" else None))
+    # The bounce O blocks between real surfaces (blocked_bounce).
+    for method in ("dlpv", "dlpv_sm"):
+        for steps in p.blocked_steps:
+            out.append(SweepRun(f"{method} +blocked {p.lpv}^3 {steps} steps", method, f"{p.lpv}^3/{steps}",
+                                (("steps", steps), ("blocked", True)),
+                                (("lpv", p.lpv), ("steps", steps), ("occlusion", True), ("blocked", True))))
+    return out
+
+
+def sweep_task(scene, p: Plan, spec: SweepRun, ctx=None) -> Run:
+    """One :class:`SweepRun` of ``scene``, as :func:`evaluate_scene` runs it
+    (on ``ctx``; a ``--ray`` task passes its worker's)."""
+    return run_config(configured(scene, spec.method, rsm=p.rsm_resolution, **{"lpv": p.lpv, **dict(spec.config)}),
+                      frames=p.frames, warmup=p.warmup, ctx=ctx)
+
+
 def evaluate_scene(ev: EvalScene, plan: Plan = Plan(), log: Callable[[str], None] = print,
-                   measure: Callable = timing_duel) -> dict:
+                   measure: Callable = timing_duel, runs: dict[str, Run] | None = None) -> dict:
     """Every method at ``plan``'s settings on ``ev`` (module doc); ``measure``
-    times the equal-time duel (:func:`.runs.timing_duel`)."""
+    times the equal-time duel (:func:`.runs.timing_duel`). ``runs``: the
+    :func:`sweep_runs` done already, by label (a cluster's); None: run here."""
     scene, ref, direct, black = ev.scene, ev.ref, ev.direct, ev.black
     real = ev.real
     name = ev.name
@@ -118,40 +174,13 @@ def evaluate_scene(ev: EvalScene, plan: Plan = Plan(), log: Callable[[str], None
             f"  shadow {shadow}  psnr {_f(s['psnr_all_db'], 2)}/{_f(s['psnr_object_db'], 2)}")
         return row
 
-    dr_run = run(cfg(scene, "dr"))
-    dr_delta = dr_run.delta
-    add("dr", "dr", "", dr_run, dr_delta)
-    keep["dr"] = dr_delta
-    for n in p.dir_vpls:
-        r = run(cfg(scene, "dir", vpls=n))
-        add(f"dir {n} VPLs", "dir", f"{n} VPLs", r, dr_delta, vpls=n)
-        if n == p.shown_vpls:
-            keep[f"dir {n}"] = r.delta
-    for occlusion, tag in ((True, "dlpv"), (False, "dlpv paper")):
-        for lpv in p.lpv_resolutions:
-            for steps in p.propagation_steps:
-                r = run(cfg(scene, "dlpv", lpv=lpv, steps=steps, occlusion=occlusion))
-                add(f"{tag} {lpv}^3 {steps} steps", "dlpv", f"{lpv}^3/{steps}", r, dr_delta,
-                    lpv=lpv, steps=steps, occlusion=occlusion)
-                if lpv == p.lpv and steps == p.steps:
-                    keep[tag] = r.delta
-        r = run(cfg(scene, "dlpv_sm", steps=p.steps, occlusion=occlusion))
-        sm_tag = "dlpv_sm" if occlusion else "dlpv_sm paper"
-        add(f"{sm_tag} {p.lpv}^3 {p.steps} steps", "dlpv_sm", f"{p.lpv}^3/{p.steps}", r, dr_delta,
-            lpv=p.lpv, steps=p.steps, occlusion=occlusion)
-        keep[f"{tag}_sm"] = r.delta
-    # Delta cone tracing, at its defaults and the sweep.
-    for label, setting in p.dvct:
-        r = run(cfg(scene, "dvct", **dict(setting)))
-        add(label, "dvct", ", ".join(f"{k} {v}" for k, v in setting), r, dr_delta, **dict(setting))
-        if label == "dvct":
-            keep["dvct"] = r.delta
-    # The bounce O blocks between real surfaces (blocked_bounce).
-    for method in ("dlpv", "dlpv_sm"):
-        for steps in p.blocked_steps:
-            r = run(cfg(scene, method, steps=steps, blocked=True))
-            add(f"{method} +blocked {p.lpv}^3 {steps} steps", method, f"{p.lpv}^3/{steps}", r, dr_delta, lpv=p.lpv,
-                steps=steps, occlusion=True, blocked=True)
+    for spec in sweep_runs(p):
+        r = runs[spec.label] if runs is not None else run(cfg(scene, spec.method, **dict(spec.config)))
+        if spec.label == "dr":
+            dr_delta = r.delta
+        add(spec.label, spec.method, spec.setting, r, dr_delta, **dict(spec.extra))
+        if spec.keep is not None:
+            keep[spec.keep] = r.delta
     # dir at dlpv's frame time (timed in turns); once with dir's whole frame
     # time and once with its GPU part only (as if sampling were free).
     duel, equal = dir_at_equal_time(scene, p.duel_vpls, p.duel_rounds, measure=measure, lpv=p.lpv, steps=p.steps,
@@ -225,3 +254,29 @@ def _budget(ev: EvalScene, p: Plan, cfg, dr_delta) -> tuple[dict, dict]:
         budget[label] = {"direct": dr_sum, "removed bounce": total(dark.delta) - dr_sum,
                          "O's own bounce": total(normal.delta) - total(dark.delta), "total": total(normal.delta)}
     return budget, parts_images
+
+
+# -- on a Ray cluster (scripts/evaluate.py --ray) ----------------------------------------
+
+def sweep_worker_task(scene, p: Plan, spec: SweepRun) -> Run:
+    """:func:`sweep_task` on a Ray worker's own GL context."""
+    from ..cluster import worker_context
+
+    return sweep_task(scene, p, spec, worker_context())
+
+
+def cluster_sweeps(ray, scenes: dict, p: Plan, progress=None) -> dict[str, dict[str, Run]]:
+    """Every :func:`sweep_runs` run of every scene ({name: Scene}) as a task
+    (scene x method x setting) on the cluster: {name: {label: Run}}, for
+    :func:`evaluate_scene`'s ``runs``. Each scene goes to the object store once."""
+    from ..cluster import Task, run_tasks
+
+    refs = {name: ray.put(scene) for name, scene in scenes.items()}
+    tasks = [Task(f"{name} {spec.label}", (refs[name], p, spec)) for name in scenes for spec in sweep_runs(p)]
+    out: dict[str, dict[str, Run]] = {name: {} for name in scenes}
+    for task, run in run_tasks(ray, sweep_worker_task, tasks, (), progress):
+        _, _, spec = task.args
+        out[next(name for name, ref in refs.items() if ref is task.args[0])][spec.label] = run
+        if progress is not None:
+            progress.advance()
+    return out

@@ -30,6 +30,7 @@ from ..imageio import encode_exr, read_exr, write_files_atomically
 from ..reference import REFERENCE_FILES, reference_files, render_reference
 from ..sequence import reference_sequence
 from .metrics import Result, load_result
+from ..scene.model import DirectionalLight
 
 Log = Callable[[str], None]
 
@@ -49,8 +50,16 @@ def scene_key(scene) -> str:
         for arr in (m.vertices_world, m.faces, m.albedo_rgb):
             h.update(np.ascontiguousarray(arr).tobytes())
     for light in scene.lights:
-        h.update(repr(light).encode())
+        h.update(_light_key(light).encode())
     return h.hexdigest()[:12]
+
+
+def _light_key(light) -> str:
+    """The light's repr; a point-like directional light's as before lights had an
+    angular radius, so the caches made then still match."""
+    if isinstance(light, DirectionalLight) and light.angular_radius_deg == 0.0:
+        return f"DirectionalLight(direction_world={light.direction_world!r}, irradiance_w_m2={light.irradiance_w_m2!r})"
+    return repr(light)
 
 
 def cached_reference(scene, spp: int, max_depth: int, folder: str | Path, background: np.ndarray | None = None,

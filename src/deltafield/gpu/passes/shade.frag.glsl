@@ -21,7 +21,9 @@ uniform mat3 u_light_basis;      // rows: right, up, forward (travel) of the lig
 
 const int BLOCKER_TAPS = 16;
 const int FILTER_TAPS = 32;
-const float MAX_SEARCH_TEXELS = 48.0;
+// The blocker search reaches at most this share of the map's edge (its 16 taps
+// would step over thin blockers farther out).
+const float MAX_SEARCH_SHARE = 0.125;
 
 layout(location = 0) out vec4 out_irradiance;
 
@@ -43,7 +45,7 @@ float soft_visibility(vec3 coord, vec3 n) {
     float res = float(textureSize(u_depth_raw, 0).x);
     float texel_m = u_map_size_m / res;
     // A blocker at depth d (metres in front of the receiver) shades within d tan a of it.
-    float search_m = min(coord.z * u_depth_span_m * u_tan_radius, MAX_SEARCH_TEXELS * texel_m);
+    float search_m = min(coord.z * u_depth_span_m * u_tan_radius, MAX_SEARCH_SHARE * u_map_size_m);
     float blocker_sum = 0.0;
     int blockers = 0;
     for (int i = 0; i < BLOCKER_TAPS; ++i) {
