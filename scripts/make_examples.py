@@ -90,7 +90,7 @@ def toml_text(scene, raw: dict, scene_dir: Path, json_path: Path, spp: int) -> s
         probe = Path(scene.environment.source).resolve()
         lines += ["", "[[lights]]", 'type = "environment"', f'path = "{os.path.relpath(probe, scene_dir)}"',
                   f"scale = {scene.environment.scale!r}", f"rotate_deg = {scene.environment.mapping.rotate_deg!r}"]
-    lines += ["", "[settings]", "lpv_resolution = 32", "propagation_steps = 32", "rsm_resolution = 512", ""]
+    lines += ["", "[settings]", "lpv_resolution = 32", "rsm_resolution = 512", ""]
     return "\n".join(lines)
 
 

@@ -43,8 +43,9 @@ def needs_shared(*paths: str | Path):
 # -- small scenes ----------------------------------------------------------------------------
 
 # Settings (overrides of the defaults) for scenes that render in well under a second.
-TINY = {"lpv_resolution": 8, "propagation_steps": 4, "rsm_resolution": 64}
-SMALL = {"lpv_resolution": 16, "propagation_steps": 16, "rsm_resolution": 128}
+# The paper's method (not the default, dvct) at small settings: most tests were written for its volume.
+TINY = {"method": "dlpv", "lpv_resolution": 8, "propagation_steps": 4, "rsm_resolution": 64}
+SMALL = {"method": "dlpv", "lpv_resolution": 16, "propagation_steps": 16, "rsm_resolution": 128}
 
 
 def demo(width: int, height: int, settings: dict = TINY, *, grey: float | None = None, **overrides) -> Scene:

@@ -65,7 +65,7 @@ BASE: dict = {
         {"type": "spot", "position": [-0.5, 0.8, 0.5], "direction": [0.55, -0.7, -0.45],
          "intensity": [2.0, 2.0, 2.0], "inner_deg": 30.0, "outer_deg": 45.0},
     ],
-    "settings": {"lpv_resolution": 8, "propagation_steps": 8, "rsm_resolution": 64},
+    "settings": {"lpv_resolution": 8, "rsm_resolution": 64},
 }
 
 def base() -> dict:
@@ -474,6 +474,17 @@ def test_dvct_settings_out_of_range(cli, tmp_path, key, value):
     doc["settings"][key] = value
     line, path = run_bad_doc(cli, tmp_path, doc)
     assert line.startswith(f"deltafield: error: {path}:{line_of(path, f'{key} =')}: settings.{key}: ")
+
+
+def test_a_paper_setting_under_the_default_method_says_how_to_keep_the_paper(cli, tmp_path):
+    doc = base()
+    doc["settings"]["propagation_steps"] = 16  # read by dlpv, not by the default (dvct)
+    line, path = run_bad_doc(cli, tmp_path, doc)
+    assert line == (f"deltafield: error: {path}:{line_of(path, 'propagation_steps =')}: settings.propagation_steps: "
+                    'the dvct method (the default; set method = "dlpv" to use it) does not read it '
+                    "(a setting of dlpv, dlpv_sm)")
+    doc["settings"]["method"] = "dlpv"
+    assert cli("render", write_toml(tmp_path, doc), "--out", tmp_path / "out").rc == 0
 
 
 def test_blocked_bounce_without_object_occlusion(cli, tmp_path):

@@ -15,7 +15,7 @@ from helpers import OUTPUT_FILES
 def test_demo_writes_every_file_with_content(cli, tmp_path):
     out = tmp_path / "demo"
     assert cli("demo", "--out", out, "--rsm-resolution", "128", "--lpv-resolution", "16",
-               "--propagation-steps", "16").rc == 0
+               "--method", "dlpv", "--propagation-steps", "16").rc == 0
     assert sorted(p.name for p in out.iterdir()) == sorted(OUTPUT_FILES)
     timings = json.loads((out / "timings.json").read_text())
     assert set(timings["stages_ms"]) == {"rsm", "inject", "propagate", "gbuffer", "composite"}
@@ -29,6 +29,12 @@ def test_demo_writes_every_file_with_content(cli, tmp_path):
     diff = np.abs(composite.astype(int) - no_light.astype(int)).sum(axis=2)
     assert diff[~mask].max() > 30
     assert diff[mask].max() == 0
+
+
+def test_the_default_method_is_delta_cone_tracing(cli, tmp_path):
+    out = tmp_path / "default"
+    assert cli("demo", "--out", out, "--rsm-resolution", "64", "--lpv-resolution", "8").rc == 0
+    assert json.loads((out / "timings.json").read_text())["settings"]["method"] == "dvct"
 
 
 SMALL_SETTINGS = {"propagation_steps": "4", "dir_vpls": "16"}

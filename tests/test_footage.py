@@ -237,7 +237,7 @@ def _scene_doc(clip, frame0: Path, from_marker: bool = True) -> dict:
                        "object_to_world": [[1, 0, 0, 0], [0, 1, 0, 0.0005], [0, 0, 1, 0], [0, 0, 0, 1]]}],
         "lights": [{"type": "directional", "direction": [-0.8627, -0.5, 0.0755], "irradiance": [2.4, 2.3, 2.4]},
                    {"type": "directional", "direction": [0.0, -1.0, 0.0], "irradiance": [0.4, 0.4, 0.4]}],
-        "settings": {"lpv_resolution": 8, "propagation_steps": 4, "rsm_resolution": 64},
+        "settings": {"method": "dlpv", "lpv_resolution": 8, "propagation_steps": 4, "rsm_resolution": 64},
     }
 
 

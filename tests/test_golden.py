@@ -39,7 +39,7 @@ FAILED = GOLDEN / "_failed"
 REGENERATE = os.environ.get("DELTAFIELD_REGENERATE_GOLDEN", "") not in ("", "0")
 
 IMAGES = ("no_illumination.png", "relit.png", "delta_only.png", "volume.png", "composite.png")
-SETTINGS = {"rsm_resolution": 128, "lpv_resolution": 16, "propagation_steps": 8}
+SETTINGS = {"method": "dlpv", "rsm_resolution": 128, "lpv_resolution": 16, "propagation_steps": 8}
 WIDTH, HEIGHT = 160, 120
 
 ANY_PIXEL = 1  # allowed anywhere

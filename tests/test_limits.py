@@ -124,7 +124,7 @@ def test_memory_refusal_gives_the_estimate_and_the_limit(ctx):
     with pytest.raises(InputError) as err:
         limits.check_fits(scene, ctx, available=needed.host_bytes)  # llvmpipe: the GPU's objects count too
     message = str(err.value)
-    assert message.startswith("<demo>: camera 640x480, dlpv, lpv_resolution 32, rsm_resolution 512, 1 light(s) "
+    assert message.startswith("<demo>: camera 640x480, dvct, lpv_resolution 32, rsm_resolution 512, 1 light(s) "
                               "need about ")
     assert "more than the " in message and "this machine has available (MemAvailable)" in message
     assert "\n" not in message
@@ -161,11 +161,11 @@ def _scene_file(tmp_path, width, height, settings, lights=None):
 
 @pytest.mark.parametrize("width, height, settings, expected", [
     # The cases: a 16384x16384 camera needs more memory than any machine here has
-    (16384, 16384, {"lpv_resolution": 8, "rsm_resolution": 64, "propagation_steps": 4},
+    (16384, 16384, {"method": "dlpv", "lpv_resolution": 8, "rsm_resolution": 64, "propagation_steps": 4},
      r"camera 16384x16384, dlpv, .* need about \d+\.\d GiB \(arrays [^)]*\), more than the [\d.]+ GiB this machine "
      r"has available \(MemAvailable\); about \d+ s a frame$"),
     # a volume of 256^3 cells: 768 MiB storage buffers, beyond llvmpipe's 128 MiB shader storage block
-    (64, 48, {"lpv_resolution": 256, "rsm_resolution": 64, "propagation_steps": 4},
+    (64, 48, {"method": "dlpv", "lpv_resolution": 256, "rsm_resolution": 64, "propagation_steps": 4},
      r"settings.lpv_resolution = 256: the volume's SH storage buffers need 768.0 MiB each, more than this GL "
      r"implementation's GL_MAX_SHADER_STORAGE_BLOCK_SIZE, 128.0 MiB: at most lpv_resolution = 140 with dlpv here"),
 ])

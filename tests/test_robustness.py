@@ -109,7 +109,7 @@ def test_a_signal_during_a_render_is_one_line_and_exit_130(tmp_path, sig):
     # A child started in the background of a non-interactive shell inherits SIGINT
     # ignored (and Python then leaves it so): give it the default, as a terminal would.
     proc = subprocess.Popen([sys.executable, "-m", "deltafield.cli", "demo", "--out", str(out),
-                             "--lpv-resolution", "64", "--propagation-steps", "256"],
+                             "--method", "dlpv", "--lpv-resolution", "64", "--propagation-steps", "256"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(3.0)  # well into the set-up or the frame (the whole run takes far longer)

@@ -71,7 +71,7 @@ TINY_SCENE = {
                    "object_to_world": [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.075], [0.0, 0.0, 1.0, 0.0],
                                        [0.0, 0.0, 0.0, 1.0]]}],
     "lights": [{"type": "directional", "direction": [-0.5, -0.7, -0.3], "irradiance": [3.0, 3.0, 3.0]}],
-    "settings": {"lpv_resolution": 8, "propagation_steps": 4, "rsm_resolution": 64},
+    "settings": {"method": "dlpv", "lpv_resolution": 8, "propagation_steps": 4, "rsm_resolution": 64},
 }
 
 

@@ -44,7 +44,7 @@ def test_a_command_line_setting_the_method_does_not_read_is_an_error(tmp_path, c
 
 def test_a_file_setting_its_method_does_not_read_is_an_error_at_its_line(tmp_path):
     text = (EXAMPLES / "tabletop" / "scene.toml").read_text(encoding="utf-8")
-    text = text.replace("[settings]\n", '[settings]\nmethod = "dir"\n')
+    text = text.replace("[settings]\n", '[settings]\nmethod = "dir"\npropagation_steps = 32\n')
     path = tmp_path / "scene.toml"
     path.write_text(text, encoding="utf-8")
     line = next(i for i, row in enumerate(text.splitlines(), 1) if row.startswith("propagation_steps"))
@@ -52,8 +52,8 @@ def test_a_file_setting_its_method_does_not_read_is_an_error_at_its_line(tmp_pat
         load_scene(path)
     assert str(err.value) == (f"{path}:{line}: settings.propagation_steps: the dir method does not read it "
                               "(a setting of dlpv, dlpv_sm)")
-    # The file's method reads them all: the same file with another method on the command line is fine.
-    assert load_scene(EXAMPLES / "tabletop" / "scene.toml").settings.method == "dlpv"
+    # The file gives no method: the default's, which reads all it sets.
+    assert load_scene(EXAMPLES / "tabletop" / "scene.toml").settings.method == "dvct"
 
 
 def test_unknown_method_names_the_registered_ones():

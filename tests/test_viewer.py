@@ -69,7 +69,7 @@ def write_scene(folder: Path, **changes) -> Path:
                                            [0.0, 0.0, 0.0, 1.0]]}],
         "lights": [{"type": "directional", "direction": [-0.663414, -0.5, -0.556670],
                     "irradiance": [3.0, 3.0, 3.0]}],
-        "settings": {"lpv_resolution": 16, "propagation_steps": 8, "rsm_resolution": 128},
+        "settings": {"method": "dlpv", "lpv_resolution": 16, "propagation_steps": 8, "rsm_resolution": 128},
     }
     doc.update(changes)
     return write_toml(scene_dir, doc)
@@ -153,7 +153,7 @@ def test_registration_to_the_photo_is_done_once_and_saved_as_its_result(tmp_path
     folder.mkdir()
     (folder / "photo.png").write_bytes(encode_png(np.full((H, W, 3), 150, np.uint8)))
     scene = write_scene(tmp_path, background={"image": "photo.png"},
-                        settings={"lpv_resolution": 16, "propagation_steps": 8, "rsm_resolution": 128,
+                        settings={"method": "dlpv", "lpv_resolution": 16, "propagation_steps": 8, "rsm_resolution": 128,
                                   "light_registration": "scale"})
     viewer = ViewerCore(SceneDocument.from_file(scene), tmp_path / "out", ctx)
     try:

@@ -63,8 +63,12 @@ def _check_settings_used(spec: SceneSpec, path: Path, text: str) -> None:
         line = _line_of(text, ["settings", name])
         where = f"{path}:{line}" if line else str(path)
         users = ", ".join(methods_using(name))
-        raise InputError(f"{where}: settings.{name}: the {spec.settings.method} method does not read it "
-                         f"(a setting of {users})")
+        method = spec.settings.method
+        if "method" not in spec.settings.model_fields_set:
+            method += f" method (the default; set method = \"{methods_using(name)[0]}\" to use it)"
+        else:
+            method += " method"
+        raise InputError(f"{where}: settings.{name}: the {method} does not read it (a setting of {users})")
 
 
 def _describe(path: Path, text: str, exc: ValidationError) -> str:

@@ -38,7 +38,9 @@ class Settings:
     """Render settings. Defaults are the paper's (Franke 2013)."""
 
     method: str = setting(
-        "dlpv", "the relighting method (the registry in deltafield.methods; docs/design.md)", common=True)
+        "dvct", "the relighting method (the registry in deltafield.methods; docs/design.md): by default delta cone "
+        "tracing, the closest to the path tracer at interactive cost (docs/evaluation.md); `dlpv` is the paper's",
+        common=True)
     lpv_resolution: int = setting(
         32, "cells per edge of the cubic volume (N^3 cells); every method fits the lights' maps to the volume's box, "
         "which is snapped to whole cells", unit="cells", ge=4, le=256, common=True)
