@@ -26,7 +26,13 @@ figures docs/images/eval_error_vs_ms.png, docs/images/eval_deltas.png and
 docs/images/eval_parts.png (with --quick: out/eval/eval_*.png). The figures
 need matplotlib (pip install 'deltafield[plots]').
 
-Usage: python scripts/evaluate.py [--quick] [--scenes demo,bunny_corner_synth,...] [--plot-only]
+Usage: python scripts/evaluate.py [--quick] [--scenes demo,bunny_corner_synth,...] [--plot-only] [--ray [ADDRESS]]
+
+With ``--ray`` (docs/cluster.md) the references are read (or path traced) here,
+the sweeps' runs (every row before the equal-time duel: scene x method x
+setting) are Ray tasks, and the rest (the duel, the equal-time runs, flicker,
+the delta budget) runs here on their results: the same computation; the runs'
+milliseconds are then measured on the workers, beside each other's load.
 """
 
 from __future__ import annotations
@@ -58,12 +64,27 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="few spp and settings: a smoke test, not for the docs")
     parser.add_argument("--scenes", default=",".join(SCENES), help=f"comma-separated (default: {','.join(SCENES)})")
     parser.add_argument("--plot-only", action="store_true", help="redraw the plot from out/eval/results.json")
+    from deltafield.cluster import add_ray_arguments
+    from deltafield.errors import InputError
+
+    add_ray_arguments(parser, None)
     args = parser.parse_args(argv)
+    try:
+        return _main(args)
+    except InputError as exc:
+        print(f"deltafield: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _main(args) -> int:
+    from deltafield.cluster import JobProgress, check_ray_arguments, connect_args
+
 
     from deltafield.evaluation import figures, report
-    from deltafield.evaluation.experiment import evaluate_scene
+    from deltafield.evaluation.experiment import cluster_sweeps, evaluate_scene, sweep_runs
     from deltafield.evaluation.references import load_eval_scene
 
+    use_ray = check_ray_arguments(args)
     if args.plot_only:
         figures.error_vs_ms(report.read_results(OUT / "results.json")["scenes"], IMAGES / "eval_error_vs_ms.png")
         return 0
@@ -79,7 +100,15 @@ def main(argv=None) -> int:
         settings = plan(args.quick)
         results = []
         start = time.perf_counter()
-        for name in args.scenes.split(","):
+        if use_ray:  # the sweeps' runs as tasks (scene x method x setting), the rest here
+            scenes = [load_eval_scene(name, OUT / "cache", EXAMPLES, ref_spp, extra_spp, log=log)
+                      for name in args.scenes.split(",")]
+            runs_count = len(sweep_runs(settings)) * len(scenes)
+            with connect_args(args) as ray, JobProgress(runs_count, "runs", label="evaluate") as progress:
+                runs = cluster_sweeps(ray, {ev.name: ev.scene for ev in scenes}, settings, progress)
+            for ev in scenes:
+                results.append(evaluate_scene(ev, settings, log, runs=runs[ev.name]))
+        for name in ([] if use_ray else args.scenes.split(",")):
             ev = load_eval_scene(name, OUT / "cache", EXAMPLES, ref_spp, extra_spp, log=log)
             results.append(evaluate_scene(ev, settings, log))
         log(f"total {time.perf_counter() - start:.0f} s")

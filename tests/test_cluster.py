@@ -32,14 +32,15 @@ MILLISECONDS = ("stages_ms", "total_ms")  # measured, so different in every run,
 
 
 @pytest.fixture(scope="module")
-def cluster():
-    """One local Ray instance of 2 workers for the module (it takes seconds to
-    start); the command uses it as it finds it, and leaves it running."""
+def cluster(request):
+    """One local Ray instance of 2 workers for the test module (it takes seconds
+    to start; the other test_cluster_* modules import this fixture); the
+    command uses it as it finds it, and leaves it running."""
     if ray is None:
         pytest.skip("Ray is not installed")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
-    # The test tasks below are this module's functions: workers get them by value.
-    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    # The test tasks are the module's functions: workers get them by value.
+    ray.cloudpickle.register_pickle_by_value(request.module)
     yield ray
     ray.shutdown()
 
@@ -132,6 +133,9 @@ def test_a_worker_killed_mid_task_is_retried_and_nothing_is_lost(cluster, single
     run = cli("sequence", scene, *ORBIT, "--out", tmp_path / "out", "--ray", "--ray-chunk", "2")
     assert run.rc == 0, run.err
     assert marker.exists()  # a worker did die
+    failed = [line for line in run.err_lines if line.startswith("sequence: failed: ")]
+    assert len(failed) == 1 and failed[0].startswith("sequence: failed: frames 2..3 (attempt 1 of 4): "
+                                                     "WorkerCrashedError: ") and failed[0].endswith("; retried")
     assert_same_as_single(tmp_path / "out", single_out)
 
 
@@ -208,3 +212,30 @@ def test_chunks_cover_the_frames_without_spanning_a_gap():
     assert chunks([0, 1, 2, 3, 4], 2) == [(0, 2), (2, 4), (4, 5)]
     assert chunks([0, 1, 4, 5, 6, 9], 4) == [(0, 2), (4, 7), (9, 10)]
     assert chunks([], 3) == []
+
+
+def test_job_progress_shows_tasks_workers_and_lists_failures_at_the_end():
+    """The job-wide line (no Ray needed): tasks done and in flight, each worker's
+    items over its own task time, min-max and median beyond four workers; the
+    failed attempts listed once when the job ends, one line each."""
+    import io
+
+    from deltafield.cluster import JobProgress
+
+    clock, out = [0.0], io.StringIO()
+    bar = JobProgress(8, "frames", label="sequence", stream=out, clock=lambda: clock[0], log_interval_s=1e9)
+    bar.tasks_total, bar.in_flight = 4, 2
+    bar.task_done("a:1", 2, 1.0)
+    bar.failures.append("frames 2..3 (attempt 1 of 4): WorkerCrashedError: gone; retried")
+    clock[0] = 2.0
+    bar.advance(2)
+    assert out.getvalue().splitlines()[-1] == ("sequence: 2/8 frames, 1.00 frames/s, 0:06 left; tasks 1/4, 2 in "
+                                               "flight; 1 worker 2.00 frames/s")
+    for i in range(2, 6):
+        bar.task_done(f"w:{i}", 1, float(i))
+    assert bar.line().endswith("; 5 workers 0.20-2.00 (median 0.33) frames/s")
+    bar.close()
+    bar.close()
+    assert out.getvalue().splitlines()[-1] == ("sequence: failed: frames 2..3 (attempt 1 of 4): WorkerCrashedError: "
+                                               "gone; retried")
+    assert out.getvalue().count("failed:") == 1

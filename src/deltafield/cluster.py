@@ -1,47 +1,59 @@
-"""Light-orbit sequences on a Ray cluster (``deltafield sequence ... --ray``).
+"""Batch jobs on a Ray cluster (``--ray`` of ``sequence``, ``reference``,
+``video`` and ``scripts/evaluate.py``; docs/cluster.md).
 
 Ray is an optional extra (``pip install 'deltafield[cluster]'``); nothing here
 imports it before :func:`import_ray`, so the rest of deltafield runs without.
 
-The work is split into tasks of consecutive frames (:func:`chunks`). A task
-(:func:`render_chunk`) renders its frames with :func:`sequence.orbit_frames`
-for that frame range, the very code path of a single-process run, on its
-worker process's own GL context (made once per worker, EGL: a GPU where the
-worker has one, llvmpipe otherwise), and returns them with the composite
-already PNG-encoded (the encoding runs in parallel too, and PNG bytes are
-smaller to send than float32 images). No frame depends on the one before
-(every frame is rendered from scratch), so a chunk's frames are the same
-bytes as the same frames of a whole run.
+One scheduler serves every job (:func:`run_tasks`): a job is a list of
+:class:`Task` (consecutive frames, image tiles, evaluation runs); each runs as a
+Ray task calling a module-level function of deltafield with the job's shared
+arguments (put in the object store once) and the task's own. The driver keeps
+a bounded number of tasks in flight, takes results as they complete and yields
+them in task order (buffering those that come early), so the caller writes its
+files exactly as a single-process run does: the same bytes.
 
-The driver (:func:`cluster_frames`) keeps a bounded number of tasks in flight,
-takes results in the order they complete, buffers chunks that arrive early and
-yields frames strictly in frame order: the caller writes each file and feeds
-the running flicker statistics (``FlickerStats``, which need consecutive
-frames) exactly as in a single-process run, so the output folder is the same.
+Rendering tasks share one GL context per worker process
+(:func:`worker_context`, made by its first task and kept: EGL, a GPU where the
+worker has one, llvmpipe otherwise).
 
 Faults: a worker process that dies mid-task (crash, killed, node lost) makes
-Ray run the task again (``max_retries``); its frames are delivered once, since
-the driver keeps only the first result of each chunk and writes nothing until
-a chunk's turn comes. A task's own error (bad input found in a frame, no GL
-context on a worker) is not retried: it comes back as a message and stops the
-run with one line.
+the driver submit the task again (up to ``MAX_RETRIES`` times, retried by the
+driver rather than by Ray so that every failed attempt can be listed); a
+task's results are kept once, so nothing is lost or delivered twice. A task's
+own error (bad input found in a frame, no GL context on a worker) is not
+retried: it comes back as a message and stops the job with one line.
+
+Progress (:class:`JobProgress`): ``deltafield.progress.Progress``'s line, plus
+tasks done and in flight and each worker's throughput; the failed attempts
+are listed at the end, one line each.
 """
 
 from __future__ import annotations
 
+import argparse
 import logging
+import os
 import socket
+import statistics
+import time
 import warnings
 from contextlib import closing, contextmanager
-from dataclasses import replace
-from typing import Callable, Iterator
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Callable, Iterable, Iterator
 
 from .errors import GPUError, InputError
-from .imageio import encode_png, srgb8
-from .sequence import SequenceFrame, orbit_frames
+from .progress import Progress
+
+if TYPE_CHECKING:
+    from .sequence import SequenceFrame
 
 RAY_MISSING = "--ray: Ray is not installed; pip install 'deltafield[cluster]'"
-MAX_RETRIES = 3  # a task whose worker died is run again up to this many times
+MAX_RETRIES = 3  # a task whose worker died is submitted again up to this many times
+LOCAL_RAY = ""  # --ray without an address
+CONNECT_TIMEOUT_S = 5.0  # for a cluster address to accept a connection
+EXTRA = "cluster (Ray, pip install 'deltafield[cluster]')"
+_PNG_END = b"IEND\xaeB`\x82"  # the last 8 bytes of every whole PNG
 
 _worker_ctx = None  # this worker process's GL context, made by its first task
 
@@ -55,7 +67,8 @@ def import_ray():
     return ray
 
 
-def _worker_context():
+def worker_context():
+    """This worker process's GL context (made once), current."""
     from .gpu.context import activate, create_context
 
     global _worker_ctx
@@ -65,32 +78,64 @@ def _worker_context():
     return _worker_ctx
 
 
-def render_chunk(scene, degrees: float, frames: int, start: int, stop: int, reference_spp: int | None = None,
-                 reference_max_depth: int = 3) -> list[SequenceFrame] | str:
-    """Frames ``start``..``stop - 1`` of the orbit, each with its PNG and
-    without its float composite; or the message of a user's error (a string,
-    so that Ray does not wrap it in a traceback)."""
+# -- the command-line options -------------------------------------------------------------
+
+def add_ray_arguments(parser: argparse.ArgumentParser, chunk_unit: str | None, default_chunk: int = 1,
+                      resume_help: str | None = None) -> None:
+    """``--ray [ADDRESS]``, ``--ray-workers N``, ``--ray-chunk`` (of ``chunk_unit``;
+    none where it is None) and, where ``resume_help`` is given, ``--resume``."""
+    group = parser.add_argument_group(EXTRA)
+    group.add_argument("--ray", metavar="ADDRESS", nargs="?", const=LOCAL_RAY,
+                       help="run on Ray: a local instance without ADDRESS, else the cluster at ADDRESS "
+                            "(auto, ray://host:port); put it after the positional arguments, or write --ray=ADDRESS")
+    group.add_argument("--ray-workers", metavar="N", type=int,
+                       help="workers of the local Ray instance (default: one per core)")
+    if chunk_unit is not None:
+        group.add_argument("--ray-chunk", metavar=chunk_unit.upper(), type=int, default=default_chunk,
+                           help=f"{chunk_unit} per task (default {default_chunk})")
+    if resume_help is not None:
+        group.add_argument("--resume", action="store_true", help=resume_help)
+    parser.set_defaults(ray_default_chunk=default_chunk, ray_chunk_unit=chunk_unit)
+
+
+def check_ray_arguments(args: argparse.Namespace) -> bool:
+    """Whether ``--ray`` was given; the cluster options checked (one-line
+    errors), and Ray's presence when it was, before anything is written."""
+    if args.ray is None:
+        for given, option in ((getattr(args, "resume", False), "--resume"),
+                              (args.ray_workers is not None, "--ray-workers"),
+                              (getattr(args, "ray_chunk", None) not in (None, args.ray_default_chunk),
+                               "--ray-chunk")):
+            if given:
+                raise InputError(f"{option}: only with --ray")
+        return False
+    if getattr(args, "ray_chunk", 1) < 1:
+        raise InputError(f"--ray-chunk: must be at least 1 {args.ray_chunk_unit.rstrip('s')}, got {args.ray_chunk}")
+    if args.ray_workers is not None and (args.ray_workers < 1 or args.ray != LOCAL_RAY):
+        raise InputError(f"--ray-workers: a positive count, for a local instance only (--ray without an "
+                         f"address), got {args.ray_workers}" + (f" with --ray {args.ray}" if args.ray else ""))
+    if args.ray not in (LOCAL_RAY, "auto"):
+        host_port(args.ray)
+    import_ray()  # not installed: one line, before anything is looked at or written
+    return True
+
+
+def complete_png(path: Path) -> bool:
+    """A PNG written whole (renames make a partial one impossible, but a file
+    of that name from elsewhere may be anything): PNG start and end (--resume)."""
     try:
-        with closing(orbit_frames(scene, degrees, frames, _worker_context(), reference_spp, reference_max_depth,
-                                  start, stop)) as stream:
-            return [replace(frame, composite=None, png=encode_png(srgb8(frame.composite))) for frame in stream]
-    except InputError as exc:
-        return str(exc)
-    except GPUError as exc:
-        return f"worker on {socket.gethostname()}: {exc}"
+        with open(path, "rb") as f:
+            head = f.read(8)
+            f.seek(0, 2)
+            if f.tell() < 16:
+                return False
+            f.seek(-8, 2)
+            return head == b"\x89PNG\r\n\x1a\n" and f.read(8) == _PNG_END
+    except OSError:
+        return False
 
 
-def chunks(indices: list[int], size: int) -> list[tuple[int, int]]:
-    """(start, stop) ranges of at most ``size`` consecutive frames covering
-    ``indices`` (sorted), none spanning a gap (a frame already on disk)."""
-    out: list[tuple[int, int]] = []
-    for i in indices:
-        if out and out[-1][1] == i and i - out[-1][0] < size:
-            out[-1] = (out[-1][0], i + 1)
-        else:
-            out.append((i, i + 1))
-    return out
-
+# -- connecting -----------------------------------------------------------------------------
 
 @contextmanager
 def connect(address: str | None, num_cpus: int | None = None):
@@ -100,6 +145,8 @@ def connect(address: str | None, num_cpus: int | None = None):
     the caller started already (``ray.is_initialized()``) is used as it is
     and left running."""
     ray = import_ray()
+    if address is not None and address != "auto":
+        check_reachable(address)
     if ray.is_initialized():
         yield ray
         return
@@ -114,8 +161,7 @@ def connect(address: str | None, num_cpus: int | None = None):
         except Exception as exc:  # Ray raises ConnectionError, ValueError, RuntimeError ... for a cluster not there
             # Its warnings then (a client timeout's advice) say again what the one error line says.
             where = "could not start a local Ray instance" if address is None else f"could not join {address}"
-            text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise InputError(f"--ray: {where} ({text})") from None
+            raise InputError(f"--ray: {where} ({_first_line(exc)})") from None
     for warning in caught:  # joined: the warnings are the user's to see
         warnings.warn_explicit(warning.message, warning.category, warning.filename, warning.lineno)
     try:
@@ -124,41 +170,223 @@ def connect(address: str | None, num_cpus: int | None = None):
         ray.shutdown()
 
 
-def cluster_frames(ray, scene, degrees: float, frames: int, indices: list[int], chunk_frames: int,
-                   reference_spp: int | None = None, reference_max_depth: int = 3,
-                   task: Callable = render_chunk) -> Iterator[SequenceFrame]:
-    """The frames ``indices`` (sorted) rendered by the cluster, yielded in
-    frame order. ``task`` is :func:`render_chunk` (tests pass one that
-    kills its worker once). Closed early, the tasks still out are cancelled."""
-    remote = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(task)
-    scene_ref = ray.put(scene)  # sent to the object store once, not once per task
-    todo = chunks(indices, chunk_frames)
-    # Enough tasks out to keep every worker busy while the driver writes, few
-    # enough that chunks waiting for an earlier one stay a small buffer.
-    in_flight = max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))
-    pending: dict = {}  # object ref -> (start, stop)
-    arrived: dict[int, list[SequenceFrame]] = {}  # start -> frames of a chunk not yet due
-    submitted = 0
+def host_port(address: str) -> tuple[str, int]:
+    """(host, port) of ``host:port`` or ``ray://host:port``, or the one-line error."""
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise InputError(f"--ray: {address!r} is no cluster address (auto, host:port or ray://host:port)")
+    return host.strip("[]"), int(port)
+
+
+def check_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """``host:port`` or ``ray://host:port`` that accepts a connection within
+    ``timeout_s``, else the one-line error: Ray itself retries an address
+    that is not there for minutes (a GCS address) or half a minute (ray://)."""
     try:
-        for start, stop in todo:  # the chunks in frame order: wait for each in turn
-            while start not in arrived:
-                while submitted < len(todo) and len(pending) < in_flight:
-                    s, e = todo[submitted]
-                    pending[remote.remote(scene_ref, degrees, frames, s, e, reference_spp,
-                                          reference_max_depth)] = (s, e)
+        socket.create_connection(host_port(address), timeout=timeout_s).close()
+    except OSError as exc:
+        raise InputError(f"--ray: could not join {address} ({exc.strerror or type(exc).__name__})") from None
+
+
+def connect_args(args: argparse.Namespace):
+    """:func:`connect` for the parsed ``--ray`` / ``--ray-workers``."""
+    return connect(args.ray or None, args.ray_workers)
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+# -- progress -------------------------------------------------------------------------------
+
+class JobProgress(Progress):
+    """The progress line of a ``--ray`` job: ``Progress``'s (items done, rate,
+    time left) and ``; tasks D/T, F in flight; W workers R unit/s`` (each
+    worker's items over its own task time; min-max and median beyond four
+    workers). The caller advances it by the items it writes; :func:`run_tasks`
+    keeps the task counts. Closed, it lists each failed attempt on a line."""
+
+    SHOWN_WORKERS = 4
+
+    def __init__(self, total: int, unit: str = "frames", label: str = "", **kwargs):
+        super().__init__(total, unit, label, **kwargs)
+        self.tasks_total = 0
+        self.tasks_done = 0
+        self.in_flight = 0
+        self.workers: dict[str, list[float]] = {}  # worker -> [items, task seconds]
+        self.failures: list[str] = []
+
+    def task_done(self, worker: str, units: int, seconds: float) -> None:
+        items_s = self.workers.setdefault(worker, [0, 0.0])
+        items_s[0] += units
+        items_s[1] += seconds
+        self.tasks_done += 1
+
+    def line(self) -> str:
+        text = f"{super().line()}; tasks {self.tasks_done}/{self.tasks_total}, {self.in_flight} in flight"
+        rates = sorted(n / s for n, s in self.workers.values() if s > 0)
+        if rates:
+            if len(rates) <= self.SHOWN_WORKERS:
+                each = ", ".join(f"{r:.2f}" for r in rates)
+            else:
+                each = f"{rates[0]:.2f}-{rates[-1]:.2f} (median {statistics.median(rates):.2f})"
+            text += f"; {len(rates)} worker{'s' if len(rates) > 1 else ''} {each} {self.unit}/s"
+        return text
+
+    def close(self) -> None:
+        super().close()
+        if self.enabled and self.failures:
+            for failure in self.failures:
+                self.stream.write(f"{self.label or 'ray'}: failed: {failure}\n")
+            self.stream.flush()
+            self.failures = []  # listed once
+
+
+# -- the scheduler --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Task:
+    """One Ray task: ``function(*shared, *args)``; ``label`` names it in
+    messages ("frames 4..7"), ``units`` is its items (for the throughput)."""
+
+    label: str
+    args: tuple
+    units: int = 1
+
+
+def _timed(function: Callable, *args):
+    """What a worker runs: (its name, the task's seconds, ``function(*args)``,
+    None) or, for a user's error, (..., None, its message: a string, so that
+    Ray does not wrap it in a traceback; a worker without GL names its host)."""
+    start = time.perf_counter()
+    result, error = None, None
+    try:
+        result = function(*args)
+    except InputError as exc:
+        error = str(exc)
+    except GPUError as exc:
+        error = f"worker on {socket.gethostname()}: {exc}"
+    return f"{socket.gethostname()}:{os.getpid()}", time.perf_counter() - start, result, error
+
+
+def _retryable(ray, exc: BaseException) -> bool:
+    """The failures of the worker, not of the task: a run elsewhere may succeed."""
+    kinds = tuple(getattr(ray.exceptions, name) for name in (
+        "WorkerCrashedError", "NodeDiedError", "ObjectLostError", "OutOfMemoryError", "LocalRayletDiedError")
+        if hasattr(ray.exceptions, name))
+    return isinstance(exc, kinds)
+
+
+def run_tasks(ray, function: Callable, tasks: list[Task], shared: tuple = (), progress: JobProgress | None = None,
+              prepare: Callable[[Task], tuple] | None = None) -> Iterator[tuple[Task, object]]:
+    """(task, result) of every task, in the order of ``tasks``: ``function(*shared,
+    *task.args)`` on a worker. Its InputError (or GPUError) stops the job with
+    its message (an InputError here). ``prepare(task)``, where given, makes the
+    task's arguments when it is submitted (in task order: e.g. a clip's
+    frames, decoded as they are needed). Closed early, the tasks still out
+    are cancelled."""
+    remote = ray.remote(num_cpus=1, max_retries=0)(_timed)
+    function_ref = ray.put(function)
+    shared_refs = [ray.put(value) for value in shared]  # to the object store once, not once per task
+    # Enough tasks out to keep every worker busy while the driver writes, few
+    # enough that results waiting for an earlier one stay a small buffer.
+    limit = max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))
+    if progress is not None:
+        progress.tasks_total = len(tasks)
+    pending: dict = {}  # object ref -> (task index, attempt, arguments)
+    arrived: dict[int, object] = {}  # task index -> result not yet due
+    submitted = 0
+
+    def submit(index: int, attempt: int, args: tuple) -> None:
+        pending[remote.remote(function_ref, *shared_refs, *args)] = (index, attempt, args)
+
+    try:
+        for due in range(len(tasks)):
+            while due not in arrived:
+                while submitted < len(tasks) and len(pending) < limit:
+                    task = tasks[submitted]
+                    submit(submitted, 0, task.args if prepare is None else prepare(task))
                     submitted += 1
+                if progress is not None:
+                    progress.in_flight = len(pending)
                 [done], _ = ray.wait(list(pending), num_returns=1)
-                s, e = pending.pop(done)
+                index, attempt, args = pending.pop(done)
+                task = tasks[index]
+                if progress is not None:
+                    progress.in_flight = len(pending)
                 try:
-                    result = ray.get(done)
+                    worker, seconds, result, error = ray.get(done)
                 except ray.exceptions.RayError as exc:
-                    text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-                    raise InputError(f"--ray: frames {s}..{e - 1} failed after {MAX_RETRIES} retries "
-                                     f"({type(exc).__name__}: {text})") from None
-                if isinstance(result, str):
-                    raise InputError(result)
-                arrived[s] = result
-            yield from arrived.pop(start)
+                    failure = f"{task.label} (attempt {attempt + 1} of {MAX_RETRIES + 1}): " \
+                              f"{type(exc).__name__}: {_first_line(exc)}"
+                    if _retryable(ray, exc) and attempt < MAX_RETRIES:
+                        if progress is not None:
+                            progress.failures.append(failure + "; retried")
+                        submit(index, attempt + 1, args)
+                        continue
+                    raise InputError(f"--ray: {failure}") from None
+                if error is not None:
+                    raise InputError(error)
+                if progress is not None:
+                    progress.task_done(worker, task.units, seconds)
+                arrived[index] = result
+            yield tasks[due], arrived.pop(due)
     finally:
+        if progress is not None:
+            progress.in_flight = 0
         for ref in pending:
             ray.cancel(ref, force=True)
+
+
+def chunks(indices: list[int], size: int) -> list[tuple[int, int]]:
+    """(start, stop) ranges of at most ``size`` consecutive items covering
+    ``indices`` (sorted), none spanning a gap (an item already on disk)."""
+    out: list[tuple[int, int]] = []
+    for i in indices:
+        if out and out[-1][1] == i and i - out[-1][0] < size:
+            out[-1] = (out[-1][0], i + 1)
+        else:
+            out.append((i, i + 1))
+    return out
+
+
+def range_tasks(indices: list[int], size: int, noun: str = "frames", extra: tuple = ()) -> list[Task]:
+    """A task per :func:`chunks` range, its arguments (start, stop, *extra)."""
+    return [Task(f"{noun} {s}..{e - 1}", (s, e, *extra), e - s) for s, e in chunks(indices, size)]
+
+
+def flatten(results: Iterable[tuple[Task, list]], progress: Progress | None = None) -> Iterator:
+    """The items of each task's list result, in order (closing it cancels the
+    tasks still out); ``progress``, where given, advanced by each task's units
+    as it comes (for a job whose output is written at the end)."""
+    with closing(iter(results)) as stream:
+        for task, items in stream:
+            if progress is not None:
+                progress.advance(task.units)
+            yield from items
+
+
+# -- sequences ------------------------------------------------------------------------------
+
+def render_chunk(scene, degrees: float, frames: int, start: int, stop: int, reference_spp: int | None = None,
+                 reference_max_depth: int = 3) -> list[SequenceFrame]:
+    """Frames ``start``..``stop - 1`` of the orbit (``sequence.orbit_frames``
+    for that range, the code of a single-process run: no frame depends on the
+    one before), each with its PNG and without its float composite."""
+    from .imageio import encode_png, srgb8
+    from .sequence import orbit_frames
+
+    with closing(orbit_frames(scene, degrees, frames, worker_context(), reference_spp, reference_max_depth,
+                              start, stop)) as stream:
+        return [replace(frame, composite=None, png=encode_png(srgb8(frame.composite))) for frame in stream]
+
+
+def cluster_frames(ray, scene, degrees: float, frames: int, indices: list[int], chunk_frames: int,
+                   reference_spp: int | None = None, reference_max_depth: int = 3,
+                   task: Callable = render_chunk, progress: JobProgress | None = None) -> Iterator[SequenceFrame]:
+    """The orbit's frames ``indices`` (sorted) rendered by the cluster, in
+    frame order. ``task`` is :func:`render_chunk` (tests pass one that kills
+    its worker once)."""
+    tasks = range_tasks(indices, chunk_frames, extra=(reference_spp, reference_max_depth))
+    return flatten(run_tasks(ray, task, tasks, (scene, degrees, frames), progress))

@@ -506,76 +506,172 @@ class ObjectCentroid:
         return [round(float(u.mean()), 4), round(float(v.mean()), 4)], count
 
 
+@dataclass
+class RenderedFrame:
+    """One output frame: its PNG (and its pixels, where at hand), O's centroid
+    and pixel count (None for a frame not rendered in this run) and, for a
+    rendered frame, the renderer's stage milliseconds and the seconds it took."""
+
+    index: int
+    png: bytes
+    rgb8: np.ndarray | None = None
+    centroid: list[float] | None = None
+    pixels: int | None = 0
+    stage_ms: dict | None = None
+    render_s: float = 0.0
+
+
+def composite_frames(renderer, camera, items) -> Iterator[RenderedFrame]:
+    """Each (index, frame, plan) of ``items`` rendered with ``renderer`` (the
+    camera moved to the plan's pose, the frame as its photo) or passed through
+    where O is dropped: the code of a single-process run and of a ``--ray``
+    task alike (a frame depends on nothing rendered before it)."""
+    object_centroid = ObjectCentroid()
+    for index, frame, plan in items:
+        if plan.world_to_camera is None:
+            yield RenderedFrame(index, encode_png(frame), frame)  # O dropped: the clip's frame as it is
+            continue
+        t0 = time.perf_counter()
+        renderer.set_camera(replace(camera, world_to_camera=plan.world_to_camera),
+                            srgb_to_linear(frame.astype(np.float32) / 255.0))
+        stage_ms = renderer.render_frame()
+        composite = renderer.read("composite")
+        if not np.all(np.isfinite(composite)):
+            raise InputError("the composite holds NaN or Inf: a light, exposure or size beyond what "
+                             "float32 carries through the pipeline")
+        out = srgb8(composite)
+        centroid, pixels = object_centroid(renderer)
+        render_s = time.perf_counter() - t0
+        yield RenderedFrame(index, encode_png(out), out, centroid, pixels, stage_ms, render_s)
+
+
+def render_frames_task(scene, plans: list[FramePlan], frames: list[np.ndarray]) -> list[RenderedFrame]:
+    """A ``--ray`` task (``deltafield.cluster``): ``plans``' frames composited on
+    the worker's GL context, sent back as PNGs (the driver decodes them for
+    the MP4: fewer bytes to send than the pixels)."""
+    from .cluster import worker_context
+    from .methods import open_renderer
+
+    with open_renderer(scene, worker_context()) as renderer:
+        items = ((plan.index, frame, plan) for plan, frame in zip(plans, frames))
+        return [replace(f, rgb8=None) for f in composite_frames(renderer, scene.camera, items)]
+
+
+def decode_png(png: bytes) -> np.ndarray:
+    """(H, W, 3) uint8 RGB of a frame's PNG."""
+    import cv2
+
+    return np.ascontiguousarray(cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)[:, :, ::-1])
+
+
 def composite_clip(scene, clip, tracks: list[Track], plans: list[FramePlan], out_dir: str | Path, *,
-                   ctx=None, on_frame: Callable[[int], None] | None = None, encoder: str | None = None) -> dict:
+                   ctx=None, on_frame: Callable[[int], None] | None = None, encoder: str | None = None,
+                   source: Iterator[RenderedFrame] | None = None, on_disk: frozenset[int] = frozenset()) -> dict:
     """The second pass: every frame rendered (or passed through where O is dropped)
     and written to ``out_dir`` (``frames/`` and the MP4; ``poses.json`` is
     :func:`write_poses`'s). Returns the run's record; ``on_frame(index)`` after each
-    frame is written. ``encoder``: the MP4's (default :func:`choose_encoder`'s)."""
+    frame is written. ``encoder``: the MP4's (default :func:`choose_encoder`'s).
+    ``source``: the frames rendered elsewhere (a cluster's, in frame order)
+    instead of here; ``on_disk``: frames complete in ``frames/`` already
+    (``--resume``), not rendered again: the MP4 takes them from there."""
     from .methods import open_renderer
 
     out_dir = Path(out_dir)
-    frames_dir = out_dir / FRAMES_DIR
     for path in (out_dir / VIDEO_NAME, out_dir / POSES_NAME):
         if path.is_dir():
             raise InputError(f"{path}: is a folder, not a file the output can replace")
+    encoder = encoder or choose_encoder()[0]
+    if source is not None:
+        return _write_clip(scene, clip, tracks, plans, out_dir, encoder, source, on_disk, on_frame)
+    with open_renderer(scene, ctx) as renderer:
+        items = ((index, frame, plans[index]) for index, frame in enumerate(_planned_frames(clip, scene, plans)))
+        return _write_clip(scene, clip, tracks, plans, out_dir, encoder,
+                           composite_frames(renderer, scene.camera, items), on_disk, on_frame)
+
+
+def _planned_frames(clip, scene, plans: list[FramePlan]) -> Iterator[np.ndarray]:
+    """The clip's frames, as many as it had when checked (else an InputError)."""
+    count = 0
+    for index, frame in enumerate(checked_frames(clip, (scene.camera.width, scene.camera.height))):
+        if index >= len(plans):
+            raise InputError(f"{clip.path}: decoded more frames when rendering ({index + 1}) than when "
+                             f"checking ({len(plans)})")
+        count += 1
+        yield frame
+    if count != len(plans):
+        raise InputError(f"{clip.path}: decoded fewer frames when rendering ({count}) than when "
+                         f"checking ({len(plans)})")
+
+
+class ClipCursor:
+    """The frames of the clip's frame ranges, asked for in increasing order (a
+    ``--ray`` job's tasks as they are submitted): decoded once, in one pass."""
+
+    def __init__(self, clip, scene, plans: list[FramePlan]):
+        self._frames = enumerate(_planned_frames(clip, scene, plans))
+
+    def frames(self, start: int, stop: int) -> list[np.ndarray]:
+        out = []
+        for index, frame in self._frames:
+            if index >= start:
+                out.append(frame)
+            if index == stop - 1:
+                break
+        return out
+
+
+def _write_clip(scene, clip, tracks, plans, out_dir: Path, encoder: str, rendered: Iterator[RenderedFrame],
+                on_disk: frozenset[int], on_frame) -> dict:
     camera = scene.camera
     size = (camera.width, camera.height)
-    encoder = encoder or choose_encoder()[0]
-    object_centroid = ObjectCentroid()
-    with open_renderer(scene, ctx) as renderer:
-        try:
-            frames_dir.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise InputError(f"{frames_dir}: cannot create output folder ({exc.strerror})") from None
-        # Outputs of an earlier run would describe other frames: gone before the first frame.
-        for path in (out_dir / VIDEO_NAME, out_dir / POSES_NAME):
-            path.unlink(missing_ok=True)
-        video = Mp4Writer(out_dir / VIDEO_NAME, size, clip.fps, encoder)
-        records, stage_ms, render_s = [], [], 0.0
-        start = time.perf_counter()
-        try:
-            for index, frame in enumerate(checked_frames(clip, size)):
-                if index >= len(plans):
-                    raise InputError(f"{clip.path}: decoded more frames when rendering ({index + 1}) than when "
-                                     f"checking ({len(plans)})")
-                plan, track = plans[index], tracks[index]
-                centroid, pixels = None, 0
-                if plan.world_to_camera is None:
-                    out = frame  # O dropped: the clip's frame as it is
-                else:
-                    t0 = time.perf_counter()
-                    renderer.set_camera(replace(camera, world_to_camera=plan.world_to_camera),
-                                        srgb_to_linear(frame.astype(np.float32) / 255.0))
-                    stage_ms.append(renderer.render_frame())
-                    composite = renderer.read("composite")
-                    if not np.all(np.isfinite(composite)):
-                        raise InputError("the composite holds NaN or Inf: a light, exposure or size beyond what "
-                                         "float32 carries through the pipeline")
-                    out = srgb8(composite)
-                    centroid, pixels = object_centroid(renderer)
-                    render_s += time.perf_counter() - t0
-                write_files_atomically(frames_dir, {frame_file(index, len(plans)): encode_png(out)})
-                video.write(out)
-                records.append({
-                    "frame": index, "time_s": round(float(index / clip.fps), 6), "state": plan.state,
-                    "pose_from_frame": plan.pose_from_frame,
-                    "reprojection_error_px": None if track.reprojection_error_px is None
-                    else round(track.reprojection_error_px, 6),
-                    "lost_reason": track.reason, "tracking_notes": list(track.notes),
-                    "world_to_camera_tracked": _matrix(track.world_to_camera),
-                    "world_to_camera_smoothed": _matrix(plan.world_to_camera),
-                    "object_centroid_px": centroid, "object_pixels": pixels,
-                })
-                if on_frame is not None:
-                    on_frame(index)
-            if len(records) != len(plans):
-                raise InputError(f"{clip.path}: decoded fewer frames when rendering ({len(records)}) than when "
-                                 f"checking ({len(plans)})")
-            video.commit()
-        except BaseException:
-            video.abort()
-            raise
+    frames_dir = out_dir / FRAMES_DIR
+    try:
+        frames_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{frames_dir}: cannot create output folder ({exc.strerror})") from None
+    # Outputs of an earlier run would describe other frames: gone before the first frame.
+    for path in (out_dir / VIDEO_NAME, out_dir / POSES_NAME):
+        path.unlink(missing_ok=True)
+    video = Mp4Writer(out_dir / VIDEO_NAME, size, clip.fps, encoder)
+    records, stage_ms, render_s = [], [], 0.0
+    start = time.perf_counter()
+    try:
+        for index in range(len(plans)):
+            name = frame_file(index, len(plans))
+            if index in on_disk:
+                done = RenderedFrame(index, b"", decode_png((frames_dir / name).read_bytes()), pixels=None)
+            else:
+                done = next(rendered, None)
+                if done is None or done.index != index:
+                    raise RuntimeError(f"frame {index} was due, got {None if done is None else done.index}")
+                write_files_atomically(frames_dir, {name: done.png})
+            if done.stage_ms is not None:
+                stage_ms.append(done.stage_ms)
+                render_s += done.render_s
+            video.write(done.rgb8 if done.rgb8 is not None else decode_png(done.png))
+            plan, track = plans[index], tracks[index]
+            records.append({
+                "frame": index, "time_s": round(float(index / clip.fps), 6), "state": plan.state,
+                "pose_from_frame": plan.pose_from_frame,
+                "reprojection_error_px": None if track.reprojection_error_px is None
+                else round(track.reprojection_error_px, 6),
+                "lost_reason": track.reason, "tracking_notes": list(track.notes),
+                "world_to_camera_tracked": _matrix(track.world_to_camera),
+                "world_to_camera_smoothed": _matrix(plan.world_to_camera),
+                "object_centroid_px": done.centroid, "object_pixels": done.pixels,
+            })
+            if on_frame is not None and index not in on_disk:
+                on_frame(index)
+        if next(rendered, None) is not None:
+            raise RuntimeError("more frames rendered than the clip has")
+        video.commit()
+    except BaseException:
+        video.abort()
+        raise
+    finally:
+        close = getattr(rendered, "close", None)
+        if close is not None:
+            close()
     wall_s = time.perf_counter() - start
     rendered = len(stage_ms)
     counts = {state: sum(p.state == state for p in plans) for state in ("tracked", "held", "lost")}
@@ -593,6 +689,8 @@ def composite_clip(scene, clip, tracks: list[Track], plans: list[FramePlan], out
         },
         "per_frame": records,
     }
+    if on_disk:  # --resume: their centroids are not known (null), the MP4 has their pixels from frames/
+        record["frames_from_disk"] = len(on_disk)
     return record
 
 

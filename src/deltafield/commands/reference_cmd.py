@@ -15,6 +15,15 @@ SCENE is a validation ``scene.json`` (gt-scene/1; its background is the ``mu`` o
 ``render_real_scene = true``, the path-traced mu).
 ``--background-from-mu`` takes the path-traced mu itself as the background, so the
 composite is the path-traced answer the real-time renderer should approach.
+
+``--tile PIXELS`` renders the image in tiles, each with a seed of its own
+(``reference.render.tile_seed``): the reference is then defined tile by tile, so it
+is the same image however the tiles are shared out. ``--ray [ADDRESS]`` renders
+the tiles as Ray tasks (``--ray-chunk`` tiles each, ``docs/cluster.md``), tiles of
+64 px unless ``--tile`` says otherwise: the same files, bit for bit, as ``--tile``
+with the same size in one process. Without either option the image is rendered
+whole (as before, and as the evaluation's cached references are): other random
+numbers, the same statistics.
 """
 
 from __future__ import annotations
@@ -25,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cluster import JobProgress, Task, add_ray_arguments, check_ray_arguments, connect_args, flatten, run_tasks
 from ..errors import InputError
 from ..imageio import write_files_atomically
 from ..reference.mitsuba_scene import DEFAULT_MAX_DEPTH
@@ -49,6 +59,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="use the path-traced mu as the background instead of the scene's photo / gt.npz mu",
     )
     parser.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    parser.add_argument(
+        "--tile", metavar="PIXELS", type=int,
+        help=f"render in tiles of PIXELS x PIXELS, each with its own seed (default with --ray: "
+             f"{DEFAULT_TILE_PX}; without either option the whole image at once: other random numbers)",
+    )
+    add_ray_arguments(parser, "tiles", 1)
+
+
+DEFAULT_TILE_PX = 64  # with --ray: tasks of a few seconds at a few hundred spp
 
 
 def load_any_scene(path: str | Path, want_photo: bool):
@@ -82,12 +101,15 @@ def load_any_scene(path: str | Path, want_photo: bool):
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..reference.render import reference_files, render_reference
+    from ..reference.render import image_tiles, reference_files, render_reference, render_tiles
 
     if args.spp is None or args.spp <= 0:
         raise InputError(f"--spp must be a positive number of samples per pixel, got {args.spp}")
     if args.max_depth == 0 or args.max_depth < -1:
         raise InputError(f"--max-depth must be -1 (unlimited) or >= 1, got {args.max_depth}")
+    if args.tile is not None and args.tile < 1:
+        raise InputError(f"--tile: must be a positive number of pixels, got {args.tile}")
+    use_ray = check_ray_arguments(args)
     scene, photo_missing = load_any_scene(args.scene, want_photo=not args.background_from_mu)
     use_mu = args.background_from_mu or photo_missing
     cam = scene.camera
@@ -98,13 +120,25 @@ def run(args: argparse.Namespace) -> int:
             f"the camera needs ({cam.height}, {cam.width}, 3)"
         )
 
-    result = render_reference(scene, spp=args.spp, max_depth=args.max_depth, seed=args.seed)
+    tile_px = args.tile if args.tile is not None else (DEFAULT_TILE_PX if use_ray else None)
+    tiles = None if tile_px is None else image_tiles(cam.width, cam.height, tile_px)
+    if use_ray:
+        with connect_args(args) as ray, JobProgress(len(tiles), "tiles", label="reference") as progress:
+            tasks = [Task(f"tiles {group[0].index}..{group[-1].index}", (group, args.spp, args.max_depth, args.seed),
+                          len(group)) for group in (tiles[i:i + args.ray_chunk]
+                                                    for i in range(0, len(tiles), args.ray_chunk))]
+            parts = flatten(run_tasks(ray, render_tiles, tasks, (scene,), progress), progress)
+            result = render_reference(scene, args.spp, args.max_depth, args.seed, tile_px, tile_renders=parts)
+    else:
+        result = render_reference(scene, spp=args.spp, max_depth=args.max_depth, seed=args.seed, tile_px=tile_px)
     background = result.mu if use_mu else scene.background_rgb
     write_files_atomically(args.out, reference_files(background, result))
     seconds = sum(result.seconds.values())
+    tiled = "" if tiles is None else f" in {len(tiles)} tiles of {tile_px} px"
     print(
-        f"{args.scene}: {result.variant}, {result.spp} spp, max depth {result.max_depth}, "
+        f"{args.scene}: {result.variant}, {result.spp} spp, max depth {result.max_depth}{tiled}, "
         f"{int(result.object_mask.sum())} object pixels, {seconds:.1f} s; wrote {args.out}/composite.exr, "
         "composite.png, delta.exr, mask.png, mu.exr, rho.exr"
     )
     return 0
+

@@ -55,7 +55,8 @@ from ..imageio import encode_png, srgb8, write_files_atomically
 from ..progress import Progress
 from ..scene.loader import load_scene
 from ..sequence import check_sequence_args, frame_name, render_sequence
-from ..cluster import cluster_frames, connect, import_ray
+from ..cluster import (JobProgress, add_ray_arguments, check_ray_arguments, cluster_frames, complete_png,
+                       connect_args)
 from .common import add_setting_overrides, setting_overrides
 
 HELP = "frames with the light orbiting O, and their flicker"
@@ -77,38 +78,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also path-trace every frame with N samples per pixel and subtract its change")
     parser.add_argument("--reference-max-depth", metavar="D", type=int, default=3,
                         help="path length of the reference (default 3: direct light and one bounce)")
-    cluster = parser.add_argument_group("cluster (Ray, pip install 'deltafield[cluster]')")
-    cluster.add_argument("--ray", metavar="ADDRESS", nargs="?", const=LOCAL_RAY,
-                         help="render on Ray: a local instance without ADDRESS, else the cluster at ADDRESS "
-                              "(auto, ray://host:port); put it after SCENE, or write --ray=ADDRESS")
-    cluster.add_argument("--ray-workers", metavar="N", type=int,
-                         help="workers of the local Ray instance (default: one per core)")
-    cluster.add_argument("--ray-chunk", metavar="FRAMES", type=int, default=DEFAULT_CHUNK_FRAMES,
-                         help=f"consecutive frames per task (default {DEFAULT_CHUNK_FRAMES})")
-    cluster.add_argument("--resume", action="store_true",
-                         help="with --ray: render only the frames not complete in DIR (then no flicker.json "
-                              "unless every frame was rendered in this run)")
+    add_ray_arguments(parser, "frames", DEFAULT_CHUNK_FRAMES,
+                      resume_help="with --ray: render only the frames not complete in DIR (then no flicker.json "
+                                  "unless every frame was rendered in this run)")
     add_setting_overrides(parser)
 
 
-LOCAL_RAY = ""  # --ray without an address
 DEFAULT_CHUNK_FRAMES = 4
-_PNG_END = b"IEND\xaeB`\x82"  # the last 8 bytes of every whole PNG
-
-
-def complete_frame(path: Path) -> bool:
-    """A frame file written whole (renames make a partial one impossible, but
-    a file of that name from elsewhere may be anything): PNG start and end."""
-    try:
-        with open(path, "rb") as f:
-            head = f.read(8)
-            f.seek(0, 2)
-            if f.tell() < 16:
-                return False
-            f.seek(-8, 2)
-            return head == b"\x89PNG\r\n\x1a\n" and f.read(8) == _PNG_END
-    except OSError:
-        return False
 
 
 class FrameWriter:
@@ -144,35 +120,25 @@ def run(args: argparse.Namespace) -> int:
     check_sequence_args(args.orbit_light, args.frames, args.reference_spp)
     if (Path(args.out) / "flicker.json").is_dir():
         raise InputError(f"{Path(args.out) / 'flicker.json'}: is a folder, not a file the output can replace")
-    if args.ray is None:
-        for given, option in ((args.resume, "--resume"), (args.ray_workers is not None, "--ray-workers"),
-                              (args.ray_chunk != DEFAULT_CHUNK_FRAMES, "--ray-chunk")):
-            if given:
-                raise InputError(f"{option}: only with --ray")
+    if not check_ray_arguments(args):
         return _render(args, scene, list(range(args.frames)), None)
-    if args.ray_chunk < 1:
-        raise InputError(f"--ray-chunk: must be at least 1 frame, got {args.ray_chunk}")
-    if args.ray_workers is not None and (args.ray_workers < 1 or args.ray != LOCAL_RAY):
-        raise InputError(f"--ray-workers: a positive count, for a local instance only (--ray without an "
-                         f"address), got {args.ray_workers}" + (f" with --ray {args.ray}" if args.ray else ""))
-    import_ray()  # not installed: one line, before anything is looked at or written
     indices = list(range(args.frames))
     if args.resume:
-        indices = [i for i in indices if not complete_frame(Path(args.out) / frame_name(i, args.frames))]
+        indices = [i for i in indices if not complete_png(Path(args.out) / frame_name(i, args.frames))]
         if not indices:
             print(f"{args.frames} frames: all complete in {args.out} already; nothing rendered")
             return 0
-    with connect(args.ray or None, args.ray_workers) as ray:
+    with connect_args(args) as ray, JobProgress(len(indices), "frames", label="sequence") as progress:
         source = cluster_frames(ray, scene, args.orbit_light, args.frames, indices, args.ray_chunk,
-                                args.reference_spp, args.reference_max_depth)
-        return _render(args, scene, indices, source)
+                                args.reference_spp, args.reference_max_depth, progress=progress)
+        return _render(args, scene, indices, source, progress)
 
 
-def _render(args: argparse.Namespace, scene, indices: list[int], source) -> int:
+def _render(args: argparse.Namespace, scene, indices: list[int], source, progress: Progress | None = None) -> int:
     """Frames ``indices`` (from ``source``, a cluster's, or rendered here) into
     DIR, then flicker.json when they are all the frames."""
     every_frame = len(indices) == args.frames
-    with Progress(len(indices), "frames", label="sequence") as progress:
+    with progress or Progress(len(indices), "frames", label="sequence") as progress:
         writer = FrameWriter(args.out, args.frames, progress, already=args.frames - len(indices))
         try:
             if every_frame:

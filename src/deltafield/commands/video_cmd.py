@@ -18,6 +18,14 @@ Writes into DIR:
 Bad input (the scene, the clip: not decodable, an empty folder, an unreadable image,
 frames of mixed sizes or not the camera's size) is found by the first pass, before
 anything is written.
+
+With ``--ray [ADDRESS]`` (docs/cluster.md) the tracking and smoothing stay here
+(they need the whole clip); the frames are rendered by Ray tasks of ``--ray-chunk``
+frames, decoded here and sent with their task, and written here in frame order:
+the same files as a single-process run (poses.json's timing aside).
+``--resume`` (with ``--ray``) renders only the frames not complete in
+``frames/``; video.mp4 reads those from there, and poses.json has no centroid
+(null) for them.
 """
 
 from __future__ import annotations
@@ -25,10 +33,13 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from contextlib import ExitStack
 from dataclasses import asdict
 from pathlib import Path
 
 from .. import api, footage
+from ..cluster import (JobProgress, add_ray_arguments, check_ray_arguments, complete_png, connect_args, flatten,
+                       range_tasks, run_tasks)
 from ..errors import InputError
 from ..progress import Progress
 from ..scene.loader import load_scene
@@ -56,7 +67,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="frames the last pose is held when the marker is lost, before O is dropped (default 5)")
     parser.add_argument("--fps", metavar="RATE", type=float,
                         help="frame rate of the output video (default: the video's own; 30 for an image folder)")
+    add_ray_arguments(parser, "frames", DEFAULT_CHUNK_FRAMES,
+                      resume_help="with --ray: render only the frames not complete in DIR/frames (video.mp4 "
+                                  "takes them from there)")
     add_setting_overrides(parser)
+
+
+DEFAULT_CHUNK_FRAMES = 8
 
 
 def _marker(args) -> tuple[str, float]:
@@ -74,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
     marker, size_m = _marker(args)
     footage.check_marker(marker, size_m)
     footage.check_policy(args.smoothing, args.hold_frames)
+    use_ray = check_ray_arguments(args)
     clip = footage.open_clip(args.input, args.fps)
     frames = footage.scan_clip(clip, (scene.camera.width, scene.camera.height))
     start = time.perf_counter()
@@ -88,15 +106,32 @@ def run(args: argparse.Namespace) -> int:
         print(f"video: no H.264 encoder in this PyAV ({', '.join(footage.H264_ENCODERS)}): "
               f"{footage.VIDEO_NAME} is MPEG-4 Part 2 ({encoder}) instead", file=sys.stderr)
     out = Path(args.out)
+    on_disk = frozenset()
+    if args.resume:
+        on_disk = frozenset(i for i in range(len(plans))
+                            if complete_png(out / footage.FRAMES_DIR / footage.frame_file(i, len(plans))))
     written = 0
-    with Progress(len(plans), "frames", label="video") as progress:
+    with ExitStack() as stack:
+        if use_ray:
+            ray = stack.enter_context(connect_args(args))
+            progress = stack.enter_context(JobProgress(len(plans) - len(on_disk), "frames", label="video"))
+        else:
+            progress = stack.enter_context(Progress(len(plans), "frames", label="video"))
+
         def frame_written(index: int) -> None:
             nonlocal written
             written = index + 1
             progress.advance()
 
         try:
-            record = footage.composite_clip(scene, clip, tracks, plans, out, encoder=encoder, on_frame=frame_written)
+            source = None
+            if use_ray:
+                cursor = footage.ClipCursor(clip, scene, plans)
+                tasks = range_tasks([i for i in range(len(plans)) if i not in on_disk], args.ray_chunk)
+                source = flatten(run_tasks(ray, footage.render_frames_task, tasks, (scene,), progress,
+                                           prepare=lambda t: (plans[t.args[0]:t.args[1]], cursor.frames(*t.args))))
+            record = footage.composite_clip(scene, clip, tracks, plans, out, encoder=encoder, on_frame=frame_written,
+                                            source=source, on_disk=on_disk)
         except KeyboardInterrupt:
             progress.close()
             print(f"deltafield: interrupted; {_done_so_far(written, len(plans), out)}", file=sys.stderr)

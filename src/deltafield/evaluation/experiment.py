@@ -272,11 +272,11 @@ def cluster_sweeps(ray, scenes: dict, p: Plan, progress=None) -> dict[str, dict[
     from ..cluster import Task, run_tasks
 
     refs = {name: ray.put(scene) for name, scene in scenes.items()}
-    tasks = [Task(f"{name} {spec.label}", (refs[name], p, spec)) for name in scenes for spec in sweep_runs(p)]
+    names, tasks = zip(*[(name, Task(f"{name}: {spec.label}", (refs[name], p, spec)))
+                         for name in scenes for spec in sweep_runs(p)])
     out: dict[str, dict[str, Run]] = {name: {} for name in scenes}
-    for task, run in run_tasks(ray, sweep_worker_task, tasks, (), progress):
-        _, _, spec = task.args
-        out[next(name for name, ref in refs.items() if ref is task.args[0])][spec.label] = run
+    for name, (task, run) in zip(names, run_tasks(ray, sweep_worker_task, list(tasks), (), progress)):
+        out[name][task.args[2].label] = run
         if progress is not None:
             progress.advance()
     return out

@@ -136,8 +136,10 @@ def camera_to_world_mitsuba(camera: Camera) -> np.ndarray:
     return c2w_cv @ np.diag([-1.0, -1.0, 1.0, 1.0])
 
 
-def sensor_dict(camera: Camera) -> dict:
-    """Perspective sensor matching the OpenCV intrinsics exactly.
+def sensor_dict(camera: Camera, crop: tuple[int, int, int, int] | None = None) -> dict:
+    """Perspective sensor matching the OpenCV intrinsics exactly; with ``crop``
+    = (x0, y0, width, height) in pixels, its film renders that window of the
+    image only (the same rays for those pixels: a tile of the reference).
 
     Square pixels (fx == fy) use Mitsuba's own ``perspective`` sensor; fx != fy cannot
     be expressed by it (its pixels are always square and it rejects a scaled
@@ -161,6 +163,9 @@ def sensor_dict(camera: Camera) -> dict:
         # SCHEMA.md: a pixel is the radiance averaged uniformly over its square.
         "rfilter": {"type": "box"},
     }
+    if crop is not None:
+        film.update(crop_offset_x=int(crop[0]), crop_offset_y=int(crop[1]), crop_width=int(crop[2]),
+                    crop_height=int(crop[3]))
     sampler = {"type": "independent"}
     if math.isclose(camera.fx, camera.fy, rel_tol=1e-12, abs_tol=0.0):
         # Mitsuba spreads the full film width over 2 tan(fov_x / 2) at unit depth.
@@ -221,14 +226,18 @@ def register_pinhole_plugin() -> None:
             self._fy = float(props["fy"])
             self._cx = float(props["cx"])
             self._cy = float(props["cy"])
-            size = self.film().size()
-            self._width = float(size[0])
-            self._height = float(size[1])
+            # The integrator's position samples are fractions of the film's crop
+            # window (the whole film unless it renders a tile).
+            crop_size, crop_offset = self.film().crop_size(), self.film().crop_offset()
+            self._width = float(crop_size[0])
+            self._height = float(crop_size[1])
+            self._u_offset = float(crop_offset[0]) - 0.5
+            self._v_offset = float(crop_offset[1]) - 0.5
 
         def _ray(self, time, position_sample):
             # Film fraction -> OpenCV pixel coordinates (pixel i centred at u = i).
-            u = position_sample.x * self._width - 0.5
-            v = position_sample.y * self._height - 0.5
+            u = position_sample.x * self._width + self._u_offset
+            v = position_sample.y * self._height + self._v_offset
             xc = (u - self._cx) / self._fx
             yc = (v - self._cy) / self._fy
             rt = self._r_t

@@ -8,18 +8,20 @@ where no light path touches a synthetic object and the delta carries little nois
 from __future__ import annotations
 
 import glob
+import hashlib
 import os
 import re
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Iterable
 
 import numpy as np
 
 from ..errors import InputError
 from ..scene.model import Scene
-from .mitsuba_scene import DEFAULT_MAX_DEPTH, is_synthetic_shape_id, mitsuba_scene_dict
+from .mitsuba_scene import DEFAULT_MAX_DEPTH, is_synthetic_shape_id, mitsuba_scene_dict, sensor_dict
 
 PREFERRED_VARIANT = "llvm_ad_rgb"
 FALLBACK_VARIANT = "scalar_rgb"
@@ -178,20 +180,24 @@ def render_radiance(
     return _render_passes(mscene, scene, spp, seed)
 
 
-def _render_passes(mscene, scene: Scene, spp: int, seed: int) -> np.ndarray:
+def _render_passes(mscene, scene: Scene, spp: int, seed: int, tile: "Tile | None" = None) -> np.ndarray:
+    """The image (``tile``: that window of it, through a sensor cropped to it)."""
     import mitsuba as mi
 
     cam = scene.camera
-    sizes = _pass_sizes(spp, cam.width * cam.height, vectorised=not mi.variant().startswith("scalar"))
-    total = np.zeros((cam.height, cam.width, 3), dtype=np.float64)
+    width, height = (cam.width, cam.height) if tile is None else (tile.width, tile.height)
+    sensor = None if tile is None else mi.load_dict(sensor_dict(cam, tile.crop))
+    sizes = _pass_sizes(spp, width * height, vectorised=not mi.variant().startswith("scalar"))
+    total = np.zeros((height, width, 3), dtype=np.float64)
     for index, n in enumerate(sizes):
-        img = mi.render(mscene, spp=n, seed=_pass_seed(seed, index))
+        img = mi.render(mscene, spp=n, seed=_pass_seed(seed, index), sensor=sensor if sensor is not None else 0)
         total += np.asarray(img, dtype=np.float64)[:, :, :3] * (n / spp)
     return total.astype(np.float32)
 
 
-def object_mask(scene: Scene, mitsuba_rho=None) -> tuple[np.ndarray, np.ndarray]:
-    """(mask bool (H, W), coverage float32 (H, W)) of the synthetic objects.
+def object_mask(scene: Scene, mitsuba_rho=None, tile: "Tile | None" = None) -> tuple[np.ndarray, np.ndarray]:
+    """(mask bool (H, W), coverage float32 (H, W)) of the synthetic objects
+    (``tile``: of its pixels only, the same values as there in the whole).
 
     Casts a 4x4 grid of rays through each pixel with the scene's own sensor and
     records whether the first hit is a synthetic shape (SCHEMA.md).
@@ -203,20 +209,22 @@ def object_mask(scene: Scene, mitsuba_rho=None) -> tuple[np.ndarray, np.ndarray]
         mitsuba_rho = mi.load_dict(mitsuba_scene_dict(scene, include_synthetic=True))
     cam = scene.camera
     width, height, g = cam.width, cam.height, MASK_SUBPIXEL_GRID
+    x0, y0, tile_w, tile_h = (0, 0, width, height) if tile is None else tile.crop
+    columns = np.arange(x0, x0 + tile_w)
     synthetic = [s for s in mitsuba_rho.shapes() if is_synthetic_shape_id(s.id())]
     if not synthetic:
-        zeros = np.zeros((height, width), dtype=np.float32)
+        zeros = np.zeros((tile_h, tile_w), dtype=np.float32)
         return zeros.astype(bool), zeros
 
     sensor = mitsuba_rho.sensors()[0]
     ids = {s.id() for s in synthetic}
     vectorised = not variant.startswith("scalar")
     # Rows per batch, so that the rays in flight stay bounded on large images.
-    rows_per_batch = max(1, _MAX_LANES_PER_PASS // (width * g * g)) if vectorised else height
-    hits = np.zeros((height, width, g * g), dtype=bool)
-    for row0 in range(0, height, rows_per_batch):
-        rows = np.arange(row0, min(row0 + rows_per_batch, height))
-        fx, fy = _subpixel_film_positions(rows, width, height, g)
+    rows_per_batch = max(1, _MAX_LANES_PER_PASS // (tile_w * g * g)) if vectorised else tile_h
+    hits = np.zeros((tile_h, tile_w, g * g), dtype=bool)
+    for row0 in range(0, tile_h, rows_per_batch):
+        rows = np.arange(row0, min(row0 + rows_per_batch, tile_h))
+        fx, fy = _subpixel_film_positions(rows + y0, columns, width, height, g)
         if vectorised:
             import drjit as dr
 
@@ -236,25 +244,110 @@ def object_mask(scene: Scene, mitsuba_rho=None) -> tuple[np.ndarray, np.ndarray]
                 ray, _ = sensor.sample_ray(0.0, 0.5, mi.ScalarPoint2f(float(fx[k]), float(fy[k])), centre)
                 si = mitsuba_rho.ray_intersect(ray)
                 batch[k] = bool(si.is_valid()) and si.shape.id() in ids
-        hits[rows] = batch.reshape(len(rows), width, g * g)
+        hits[rows] = batch.reshape(len(rows), tile_w, g * g)
     coverage = hits.mean(axis=2).astype(np.float32)
     return coverage > 0.0, coverage
 
 
-def _subpixel_film_positions(rows: np.ndarray, width: int, height: int, g: int):
-    """Film fractions (x, y) of a g x g grid of cell centres in each pixel of ``rows``,
-    ordered (row, column, sub-row, sub-column)."""
+def _subpixel_film_positions(rows: np.ndarray, columns: np.ndarray, width: int, height: int, g: int):
+    """Film fractions (x, y) of a g x g grid of cell centres in each pixel of ``rows``
+    x ``columns`` (of a ``width`` x ``height`` film), ordered (row, column, sub-row,
+    sub-column)."""
     offsets = (np.arange(g) + 0.5) / g
     y = (rows[:, None, None, None] + offsets[None, None, :, None]) / height
-    x = (np.arange(width)[None, :, None, None] + offsets[None, None, None, :]) / width
-    shape = (len(rows), width, g, g)
+    x = (columns[None, :, None, None] + offsets[None, None, None, :]) / width
+    shape = (len(rows), len(columns), g, g)
     return np.broadcast_to(x, shape).ravel(), np.broadcast_to(y, shape).ravel()
 
 
+@dataclass(frozen=True)
+class Tile:
+    """A window of the image, rendered on its own with its own seed."""
+
+    index: int  # in row-major order over the image
+    x0: int
+    y0: int
+    width: int
+    height: int
+
+    @property
+    def crop(self) -> tuple[int, int, int, int]:
+        return self.x0, self.y0, self.width, self.height
+
+
+@dataclass
+class TileRender:
+    """mu, rho, mask and coverage of one tile (float32 / bool, (h, w[, 3]))."""
+
+    tile: Tile
+    mu: np.ndarray
+    rho: np.ndarray
+    object_mask: np.ndarray
+    coverage: np.ndarray
+    variant: str
+    seconds: dict[str, float] = field(default_factory=dict)
+
+
+def image_tiles(width: int, height: int, tile_px: int) -> list[Tile]:
+    """Tiles of at most ``tile_px`` x ``tile_px`` pixels covering the image, row
+    by row (the last column and row narrower where the size is no multiple)."""
+    if isinstance(tile_px, bool) or not isinstance(tile_px, (int, np.integer)) or tile_px < 1:
+        raise InputError(f"--tile: must be a positive number of pixels, got {tile_px}")
+    return [Tile(i, x, y, min(tile_px, width - x), min(tile_px, height - y))
+            for i, (y, x) in enumerate((y, x) for y in range(0, height, tile_px) for x in range(0, width, tile_px))]
+
+
+def tile_seed(seed: int, index: int) -> int:
+    """The seed of tile ``index``: a hash of (seed, index), so the tiles' random
+    numbers are unrelated and do not depend on which process renders which."""
+    digest = hashlib.blake2b(f"deltafield-tile:{int(seed)}:{int(index)}".encode(), digest_size=4).digest()
+    return int.from_bytes(digest, "little")
+
+
+def render_tiles(scene: Scene, tiles: list[Tile], spp: int, max_depth: int = DEFAULT_MAX_DEPTH,
+                 seed: int = 0) -> list[TileRender]:
+    """mu, rho (each tile's mu and rho with the tile's seed: common random
+    numbers) and the mask of each of ``tiles``: the same bytes in any process
+    and with any grouping of the tiles (a ``--ray`` task's)."""
+    _check_render_args(scene, spp, max_depth)
+    variant = select_variant()
+    import mitsuba as mi
+
+    t0 = time.perf_counter()
+    mitsuba_mu = mi.load_dict(mitsuba_scene_dict(scene, include_synthetic=False, max_depth=max_depth))
+    mitsuba_rho = mi.load_dict(mitsuba_scene_dict(scene, include_synthetic=True, max_depth=max_depth))
+    build_s = time.perf_counter() - t0
+    out = []
+    for tile in tiles:
+        seconds = {"build_scenes": build_s}
+        build_s = 0.0  # counted with the first tile
+        t0 = time.perf_counter()
+        mu = _render_passes(mitsuba_mu, scene, spp, tile_seed(seed, tile.index), tile)
+        seconds["render_mu"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        rho = _render_passes(mitsuba_rho, scene, spp, tile_seed(seed, tile.index), tile)
+        seconds["render_rho"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        mask, coverage = object_mask(scene, mitsuba_rho, tile)
+        seconds["object_mask"] = time.perf_counter() - t0
+        out.append(TileRender(tile, mu, rho, mask, coverage, variant, seconds))
+    return out
+
+
 def render_reference(
-    scene: Scene, spp: int, max_depth: int = DEFAULT_MAX_DEPTH, seed: int = 0
+    scene: Scene, spp: int, max_depth: int = DEFAULT_MAX_DEPTH, seed: int = 0, tile_px: int | None = None,
+    tile_renders: Iterable[TileRender] | None = None,
 ) -> ReferenceRender:
-    """mu, rho (same seed: common random numbers) and the object mask of ``scene``."""
+    """mu, rho (same seed: common random numbers) and the object mask of ``scene``.
+
+    ``tile_px`` None: the whole image at once (what the evaluation's cached
+    references are). Else the image in tiles of ``tile_px`` pixels
+    (:func:`image_tiles`), each with its own seed (:func:`tile_seed`): other
+    random numbers than the whole image's, the same statistics; rendered here,
+    or taken from ``tile_renders`` (the same tiles, in order: a cluster's),
+    the same bytes either way."""
+    if tile_px is not None:
+        return _assemble_tiles(scene, spp, max_depth, seed, tile_px, tile_renders)
     _check_render_args(scene, spp, max_depth)
     variant = select_variant()
     import mitsuba as mi
@@ -285,6 +378,33 @@ def render_reference(
         seed=int(seed),
         seconds=seconds,
     )
+
+
+def _assemble_tiles(scene: Scene, spp: int, max_depth: int, seed: int, tile_px: int,
+                    tile_renders: Iterable[TileRender] | None) -> ReferenceRender:
+    _check_render_args(scene, spp, max_depth)
+    cam = scene.camera
+    tiles = image_tiles(cam.width, cam.height, tile_px)
+    if tile_renders is None:
+        tile_renders = render_tiles(scene, tiles, spp, max_depth, seed)
+    mu = np.zeros((cam.height, cam.width, 3), np.float32)
+    rho = np.zeros_like(mu)
+    mask = np.zeros((cam.height, cam.width), bool)
+    coverage = np.zeros((cam.height, cam.width), np.float32)
+    seconds: dict[str, float] = {}
+    count, variant = 0, ""
+    for tile, part in zip(tiles, tile_renders):
+        if part.tile != tile:
+            raise ValueError(f"tile {part.tile} where {tile} was due")
+        window = np.s_[tile.y0:tile.y0 + tile.height, tile.x0:tile.x0 + tile.width]
+        mu[window], rho[window], mask[window], coverage[window] = part.mu, part.rho, part.object_mask, part.coverage
+        for key, value in part.seconds.items():
+            seconds[key] = seconds.get(key, 0.0) + value
+        count, variant = count + 1, part.variant
+    if count != len(tiles):
+        raise ValueError(f"{count} tiles rendered of {len(tiles)}")
+    return ReferenceRender(mu=mu, rho=rho, object_mask=mask, coverage=coverage, variant=variant,
+                           spp=int(spp), max_depth=int(max_depth), seed=int(seed), seconds=seconds)
 
 
 def differential_composite(
