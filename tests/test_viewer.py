@@ -119,7 +119,7 @@ def test_saved_scene_renders_the_viewers_frame_byte_for_byte(core, cli, tmp_path
     core.render()
     pivot = core.document.pivots[0]
     core.move_object(0, Placement(pivot[0] + 0.12, pivot[2] - 0.05, 40.0, 0.8))
-    core.set_light(0, azimuth_deg=20.0, elevation_deg=40.0, intensity=4.5)
+    core.set_light(0, azimuth_deg=20.0, elevation_deg=40.0, intensity=4.5, angular_radius_deg=6.0)
     core.set_settings(rsm_resolution=96)
     core.render()
     saved = core.save("moved")
@@ -177,6 +177,8 @@ def test_registration_to_the_photo_is_done_once_and_saved_as_its_result(tmp_path
     (lambda c: c.set_light(0, intensity=float("nan")), "lights[0].intensity: must be a finite number"),
     (lambda c: c.set_light(0, azimuth_deg="east"), "lights[0].azimuth_deg: must be a finite number"),
     (lambda c: c.set_light(0, rotate_deg=10.0), "lights[0]: a directional light has no rotate_deg"),
+    (lambda c: c.set_light(0, angular_radius_deg=25.0),
+     "lights[0].angular_radius_deg: Input should be less than or equal to 20"),
     (lambda c: c.set_light(3, intensity=1.0), "lights[3]: there is no such entry"),
     (lambda c: c.set_settings(lpv_resolution=1000),
      "settings.lpv_resolution: Input should be less than or equal to 256"),

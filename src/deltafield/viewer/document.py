@@ -218,11 +218,12 @@ class SceneDocument:
     def set_light(self, index: int, **values) -> bool:
         """Change light ``index``: ``azimuth_deg`` / ``elevation_deg`` (towards the
         light) and ``intensity`` (its brightest channel, W/m^2 or W/sr, colour
-        kept) for directional and spot lights; ``rotate_deg`` for a probe,
+        kept) for directional and spot lights, ``angular_radius_deg`` (its disc)
+        for directional ones; ``rotate_deg`` for a probe,
         ``rotate_deg`` and ``scale`` for an environment. False where nothing changed."""
         self._check_index(index, self.light_specs, "lights")
         spec = dict(self.light_specs[index])
-        allowed = {"directional": {"azimuth_deg", "elevation_deg", "intensity"},
+        allowed = {"directional": {"azimuth_deg", "elevation_deg", "intensity", "angular_radius_deg"},
                    "spot": {"azimuth_deg", "elevation_deg", "intensity"},
                    "probe": {"rotate_deg"}, "environment": {"rotate_deg", "scale"}}[spec["type"]]
         unknown = sorted(set(values) - allowed)
@@ -241,7 +242,7 @@ class SceneDocument:
             peak = float(rgb.max())
             colour = rgb / peak if peak > 0.0 else np.ones(3)
             spec[key] = [float(c * values["intensity"]) for c in colour]
-        spec.update({k: values[k] for k in values.keys() & {"rotate_deg", "scale"}})
+        spec.update({k: values[k] for k in values.keys() & {"rotate_deg", "scale", "angular_radius_deg"}})
         if spec == self.light_specs[index]:
             return False
         try:
@@ -291,7 +292,8 @@ class SceneDocument:
             for light in registered.lights:
                 if isinstance(light, DirectionalLight):
                     specs.append({"type": "directional", "direction": light.direction_world.tolist(),
-                                  "irradiance": light.irradiance_w_m2.tolist()})
+                                  "irradiance": light.irradiance_w_m2.tolist(),
+                                  "angular_radius_deg": float(light.angular_radius_deg)})
                 elif isinstance(light, SpotLight):
                     specs.append({"type": "spot", "position": light.position_world.tolist(),
                                   "direction": light.direction_world.tolist(),

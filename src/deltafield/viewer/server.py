@@ -350,6 +350,11 @@ class ViewerServer:
             az.on_update(self._guarded(lambda: core.set_light(index, azimuth_deg=az.value)))
             el.on_update(self._guarded(lambda: core.set_light(index, elevation_deg=el.value)))
             power.on_update(self._guarded(lambda: core.set_light(index, intensity=power.value)))
+            if spec["type"] == "directional":
+                disc = gui.add_slider(f"{prefix}disc radius °", 0.0, 20.0, 0.5,
+                                      float(spec.get("angular_radius_deg", 0.0)),
+                                      hint="the light seen as a disc: its shadows' penumbra (0: a point)")
+                disc.on_update(self._guarded(lambda: core.set_light(index, angular_radius_deg=disc.value)))
             return
         turn = gui.add_slider(f"{prefix}{spec['type']} rotation °", -180.0, 180.0, 1.0,
                               float(spec.get("rotate_deg", 0.0)), hint="about +y; +z towards +x")
