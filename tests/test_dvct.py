@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from deltafield.cli import main
+from deltafield.errors import InputError
 from deltafield.gpu.lpv import LPVGrid, SHVolumes
 from deltafield.gpu.passes.cone_gather import ConeGatherPass
 from deltafield.gpu.passes.downsample import DownsamplePass, mip_texture
@@ -271,3 +272,59 @@ def test_bad_dvct_settings_are_one_line_errors(tmp_path, capsys, option, value):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("deltafield: error: " + option)
     assert not out.exists()
+
+
+# -- the real scene's radiance from the photo ------------------------------------------------
+
+
+def _with_photo(scene, photo):
+    return dataclasses.replace(scene, background_rgb=np.asarray(photo, np.float32), render_background=False)
+
+
+def _delta_and_real_emission(scene, ctx):
+    with open_renderer(scene, ctx) as renderer:
+        renderer.render_frame()
+        images = renderer.images()
+        emission = renderer.volumes.real.read_published(0)[..., 0].sum(axis=(0, 1, 2))
+    return images.composite - images.background, emission, ~images.mask
+
+
+def test_a_photo_of_the_model_gives_the_models_emission(ctx):
+    scene = _tiny()
+    with open_renderer(scene, ctx) as renderer:  # the demo's photo: the real scene lit directly, no bounce
+        photo = np.asarray(renderer.scene.background_rgb).copy()
+    model_delta, model_emission, real = _delta_and_real_emission(_with_photo(scene, photo), ctx)
+    photo_delta, photo_emission, _ = _delta_and_real_emission(
+        _with_photo(scene, photo).with_settings(dvct_real_radiance="photo"), ctx)
+    # The photo's VPLs replace the modelled ones the camera sees, flux for flux.
+    np.testing.assert_allclose(photo_emission, model_emission, rtol=0.06)  # measured 3.6 % at 320 x 240
+    assert np.abs(photo_delta - model_delta)[real].sum() < 0.05 * np.abs(model_delta)[real].sum()
+
+
+def test_the_photos_light_is_linear_in_the_photo(ctx):
+    scene = _tiny(dvct_real_radiance="photo")
+    with open_renderer(_tiny(), ctx) as renderer:
+        photo = np.asarray(renderer.scene.background_rgb).copy()
+    emissions = [_delta_and_real_emission(_with_photo(scene, k * photo), ctx)[1] for k in (0.0, 1.0, 2.0)]
+    assert np.all(emissions[1] > emissions[0])  # the photo's light joins what the camera does not see
+    np.testing.assert_allclose(emissions[2] - emissions[1], emissions[1] - emissions[0], rtol=1e-4)
+
+
+def test_every_pixel_the_camera_sees_counts_as_seen(ctx):
+    from deltafield.methods.photo_radiance import CameraView
+
+    with open_renderer(_tiny(), ctx) as renderer:
+        with renderer._real_scene_gbuffer("test") as gbuffer:
+            view = CameraView.of(renderer, gbuffer)
+    points = view.pos_id[view.real]
+    assert len(points) > 100 and view.sees(points[:, :3], points[:, 3]).all()
+    # the same points pushed a metre behind what the camera shows are hidden
+    back = points[:, :3] + 1.0 * (points[:, :3] - renderer.scene.camera.centre_world) / np.linalg.norm(
+        points[:, :3] - renderer.scene.camera.centre_world, axis=1, keepdims=True)
+    assert not view.sees(back, points[:, 3]).any()
+
+
+def test_photo_radiance_needs_a_photo(ctx):
+    scene = _tiny(dvct_real_radiance="photo")  # the demo's background is a render of its real scene
+    with pytest.raises(InputError, match="dvct_real_radiance: \"photo\" needs a photo"):
+        open_renderer(scene, ctx)

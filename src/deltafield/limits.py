@@ -147,9 +147,11 @@ def gpu_objects(scene) -> dict[str, int]:
         "RSMs of rho and mu (one pair, reused by every light)": 2 * texels * (4 * RGBA32F + DEPTH),
         # G-buffer; direct irradiance of rho and mu and the composite; photo (RGB) and lens remap (RG)
         "camera targets": gbuffer + pixels * (3 * RGBA32F + 3 * F32 + 2 * F32),
-        # Made and freed again, never both at once: the real scene's G-buffer while the panels
-        # are drawn; dvct's surfels (3 rgba32f maps) while the environment lights them.
-        "the largest temporary target": max(gbuffer, 3 * surfel_side ** 2 * RGBA32F if surfels else 0),
+        # Made and freed again, never two at once: the real scene's G-buffer while the panels
+        # are drawn; dvct's surfels (3 rgba32f maps) while the environment lights them; with
+        # dvct_real_radiance = "photo", the photo's RSM, then a light's RSM without what the camera sees.
+        "the largest temporary target": max(gbuffer, 3 * surfel_side ** 2 * RGBA32F if surfels else 0,
+                                            _photo_rsms(scene)),
     }
     if method == "dir":
         coverage = cells * F32 if getattr(s, "dir_visibility", "none") == "object" else 0
@@ -176,6 +178,14 @@ def gpu_objects(scene) -> dict[str, int]:
         surfel_rsms = 2 * surfel_side ** 2 * (4 * RGBA32F + DEPTH) if surfels else 0  # the environment's bounce
         parts["dvct: gather targets, environment"] = pixels * RGBA32F + low + env_w * env_h * 3 * F32 + surfel_rsms
     return parts
+
+
+def _photo_rsms(scene) -> int:
+    s, cam = scene.settings, scene.camera
+    if s.method != "dvct" or getattr(s, "dvct_real_radiance", "model") != "photo":
+        return 0
+    rsm = 4 * RGBA32F + DEPTH
+    return max(max(cam.width, cam.height) ** 2, s.rsm_resolution ** 2) * rsm
 
 
 def _environment_texels(scene) -> tuple[int, int]:

@@ -40,6 +40,7 @@ from ..oracle.cones import OBJECT_CELL_OPTICAL_DEPTH, coverage, extinction
 from ..scene.environment import cone_half_angle_rad
 from .base import read_rgb
 from .dr import DRRenderer
+from . import photo_radiance
 from .injection import RSMInjection
 from .registry import register
 
@@ -86,7 +87,7 @@ def environment_texture(ctx, environment, cone_count: int):
 
 
 @register("dvct", settings=("vpl_offset_cells", "dvct_cones", "dvct_start_cells", "dvct_gather_scale",
-                            "dvct_object_opacity", "dvct_environment_sources"),
+                            "dvct_object_opacity", "dvct_environment_sources", "dvct_real_radiance"),
           help="delta voxel cone tracing: dr's shadows plus the indirect delta (O's bounce, the bounce it "
                "removes and the bounce it blocks) gathered by cones through the real scene's and the delta's "
                "volumes")
@@ -106,6 +107,9 @@ class DVCTRenderer(RSMInjection, DRRenderer):
 
     def set_up_method(self) -> None:
         ctx, s, grid = self.ctx, self.scene.settings, self.grid
+        if s.dvct_real_radiance == "photo" and self.scene.render_background:
+            raise InputError(f"{self.scene.source}: settings.dvct_real_radiance: \"photo\" needs a photo "
+                             "(background.image); this scene's background is a render of its real scene")
         if self.scene.environment is not None and self.scene.render_background:
             # Its photo would miss the environment's direct light (the cones give dvct only the delta).
             raise InputError(f"{self.scene.source}: background.render_real_scene: dvct cannot yet render the "
@@ -153,11 +157,37 @@ class DVCTRenderer(RSMInjection, DRRenderer):
 
     def build_static(self) -> None:
         """The real scene's emission: every light's VPLs of mu, and the
-        environment's (its surfels in mu), once."""
-        self.inject_real_scene()
+        environment's (its surfels in mu), once. With ``dvct_real_radiance =
+        "photo"`` the surfaces the camera sees emit what the photo measured
+        instead, and the modelled VPLs only where the camera does not see
+        (:mod:`deltafield.methods.photo_radiance`)."""
+        s = self.scene.settings
+        if s.dvct_real_radiance == "model":
+            self.inject_real_scene()
+            if self.surfel_light is not None:
+                self.inject_field_pass.run(rsm=self.surfel_light[1], grid=self.grid, settings=s, atlas=self.atlas)
+            self._publish(self.volumes.real)
+            return
+        with self._real_scene_gbuffer("photo_radiance") as gbuffer_mu:
+            seen = photo_radiance.CameraView.of(self, gbuffer_mu)
+        self.atlas.clear()
+        with photo_radiance.photo_rsm(self, seen) as photo:
+            self.inject_field_pass.run(rsm=photo, grid=self.grid, settings=s, atlas=self.atlas)
+        unseen = self.rsm_pass.make_targets(s.rsm_resolution, "dvct.unseen")
+        try:
+            for light, view in zip(self.scene.lights, self.views):
+                self.rsm_pass.run(meshes=self.real, light=light, view=view, rsm=self.rsm_mu)
+                photo_radiance.copy_unseen(self.rsm_mu, seen, unseen)
+                self.inject_field_pass.run(rsm=unseen, grid=self.grid, settings=s, atlas=self.atlas)
+        finally:
+            unseen.release()
         if self.surfel_light is not None:
-            self.inject_field_pass.run(rsm=self.surfel_light[1], grid=self.grid, settings=self.scene.settings,
-                                       atlas=self.atlas)
+            surfels = self.rsm_pass.make_targets(self.surfel_light[1].resolution, "dvct.surfels.unseen")
+            try:
+                photo_radiance.copy_unseen(self.surfel_light[1], seen, surfels)
+                self.inject_field_pass.run(rsm=surfels, grid=self.grid, settings=s, atlas=self.atlas)
+            finally:
+                surfels.release()
         self._publish(self.volumes.real)
 
     def _publish(self, volumes: SHVolumes, triple=None) -> None:

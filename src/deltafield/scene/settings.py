@@ -97,6 +97,11 @@ class Settings:
         "brighter than 4x the cone-averaged radiance about them) out of an environment light as shadow-mapped "
         "directional lights, whose crisp shadows and bounce the cones would blur; the rest of the environment stays "
         "with the cones (scene/environment.py: compact_sources; docs/evaluation.md measures 0-8)", ge=0, le=16)
+    dvct_real_radiance: Literal["model", "photo"] = setting(
+        "model", "where `dvct` takes the real scene's outgoing light from: `model`, the lights' first bounce on the "
+        "modelled albedos (their RSMs); `photo`, the photo's radiance on the surfaces the camera sees (every bounce "
+        "and every light the photo caught) and the model elsewhere (methods/photo_radiance.py; docs/evaluation.md "
+        "measures both)", valid="`photo` needs a photo (background.image)")
     dvct_object_opacity: Literal["coverage", "extinction"] = setting(
         "coverage", "how `dvct`'s cones read O's cells (filled inside): `coverage` lets a footprint through by the "
         "share O leaves open, which holds for a solid O (an opaque ball under a sky: 1.1-1.3x the blocked "
