@@ -21,7 +21,8 @@ class GBuffer:
     size: tuple[int, int]
 
     def read(self, name: str) -> np.ndarray:
-        """(H, W, 4) float32 of ``pos_id``, ``normal`` or ``albedo``, row 0 at the bottom (GL)."""
+        """(H, W, 4) float32 of ``pos_id``, ``normal`` or ``albedo``; row i is the image's row
+        v = i, as in the photo (the projection, ``gpu/camera.py``, sends v = 0 to texture row 0)."""
         w, h = self.size
         return np.frombuffer(getattr(self, name).read(), dtype=np.float32).reshape(h, w, 4).copy()
 
