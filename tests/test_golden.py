@@ -1,5 +1,6 @@
 """Golden images: the panels and the composite of the built-in demo and of
-examples/tabletop/scene.toml, rendered small on llvmpipe through
+examples/tabletop/scene.toml (the DLPV), and of the demo by the default method
+(dvct), rendered small on llvmpipe through
 ``deltafield.api.render_files``, against PNGs under ``tests/golden/<scene>/``.
 
 Tolerance, per image (8-bit sRGB, per channel):
@@ -61,7 +62,12 @@ def _tabletop():
                                background_rgb=np.zeros((HEIGHT, WIDTH, 3), np.float32))
 
 
-SCENES = {"demo": _demo, "tabletop": _tabletop}
+def _demo_dvct():
+    """The default method (dvct) on the demo, at the settings the goldens share."""
+    return demo(WIDTH, HEIGHT, {"method": "dvct", "rsm_resolution": 128, "lpv_resolution": 16})
+
+
+SCENES = {"demo": _demo, "tabletop": _tabletop, "demo_dvct": _demo_dvct}
 CASES = [pytest.param(scene, name, id=f"{scene}-{name.removesuffix('.png')}") for scene in SCENES for name in IMAGES]
 
 
