@@ -23,7 +23,10 @@ the tiles as Ray tasks (``--ray-chunk`` tiles each, ``docs/cluster.md``), tiles 
 64 px unless ``--tile`` says otherwise: the same files, bit for bit, as ``--tile``
 with the same size in one process. Without either option the image is rendered
 whole (as before, and as the evaluation's cached references are): other random
-numbers, the same statistics.
+numbers, the same statistics. Tiled, each finished tile is kept in
+``DIR/.reference-tiles`` (``reference.tile_store``) until the outputs are written;
+an interrupted run says how many, and ``--resume`` renders only the others: the
+same files as an uninterrupted run.
 """
 
 from __future__ import annotations
@@ -65,6 +68,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
              f"{DEFAULT_TILE_PX}; without either option the whole image at once: other random numbers)",
     )
     add_ray_arguments(parser, "tiles", 1)
+    parser.add_argument("--resume", action="store_true",
+                        help="with --tile or --ray: keep the tiles an interrupted run of the same render left in "
+                             "DIR/.reference-tiles and render only the others")
 
 
 DEFAULT_TILE_PX = 64  # with --ray: tasks of a few seconds at a few hundred spp
@@ -100,8 +106,16 @@ def load_any_scene(path: str | Path, want_photo: bool):
     raise InputError(f"{path}: unknown scene format {suffix or '(no suffix)'} (expected .json or .toml)")
 
 
+def _file_sha1(path) -> str:
+    import hashlib
+
+    return hashlib.sha1(Path(path).read_bytes()).hexdigest()
+
+
 def run(args: argparse.Namespace) -> int:
-    from ..reference.render import image_tiles, reference_files, render_reference, render_tiles
+    from ..progress import Progress
+    from ..reference.render import image_tiles, iter_tiles, reference_files, render_reference, render_tiles
+    from ..reference.tile_store import TileStore
 
     if args.spp is None or args.spp <= 0:
         raise InputError(f"--spp must be a positive number of samples per pixel, got {args.spp}")
@@ -109,7 +123,11 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--max-depth must be -1 (unlimited) or >= 1, got {args.max_depth}")
     if args.tile is not None and args.tile < 1:
         raise InputError(f"--tile: must be a positive number of pixels, got {args.tile}")
+    resume, args.resume = args.resume, False  # --resume is this command's own (tiles), not the cluster's
     use_ray = check_ray_arguments(args)
+    tile_px = args.tile if args.tile is not None else (DEFAULT_TILE_PX if use_ray else None)
+    if resume and tile_px is None:
+        raise InputError("--resume: only with --tile or --ray (a whole-image render keeps no tiles)")
     scene, photo_missing = load_any_scene(args.scene, want_photo=not args.background_from_mu)
     use_mu = args.background_from_mu or photo_missing
     cam = scene.camera
@@ -120,19 +138,50 @@ def run(args: argparse.Namespace) -> int:
             f"the camera needs ({cam.height}, {cam.width}, 3)"
         )
 
-    tile_px = args.tile if args.tile is not None else (DEFAULT_TILE_PX if use_ray else None)
-    tiles = None if tile_px is None else image_tiles(cam.width, cam.height, tile_px)
-    if use_ray:
-        with connect_args(args) as ray, JobProgress(len(tiles), "tiles", label="reference") as progress:
-            tasks = [Task(f"tiles {group[0].index}..{group[-1].index}", (group, args.spp, args.max_depth, args.seed),
-                          len(group)) for group in (tiles[i:i + args.ray_chunk]
-                                                    for i in range(0, len(tiles), args.ray_chunk))]
-            parts = flatten(run_tasks(ray, render_tiles, tasks, (scene,), progress), progress)
-            result = render_reference(scene, args.spp, args.max_depth, args.seed, tile_px, tile_renders=parts)
+    if tile_px is None:
+        result = render_reference(scene, spp=args.spp, max_depth=args.max_depth, seed=args.seed)
+        tiles = None
     else:
-        result = render_reference(scene, spp=args.spp, max_depth=args.max_depth, seed=args.seed, tile_px=tile_px)
+        tiles = image_tiles(cam.width, cam.height, tile_px)
+        store = TileStore(args.out, {"scene": str(Path(args.scene).resolve()), "scene_sha1": _file_sha1(args.scene),
+                                     "size": [cam.width, cam.height], "spp": args.spp, "max_depth": args.max_depth,
+                                     "seed": args.seed, "tile_px": tile_px})
+        parts = store.start(resume)
+        todo = [tile for tile in tiles if tile.index not in parts]
+        kept = len(parts)
+        try:
+            if use_ray:
+                with connect_args(args) as ray, JobProgress(len(tiles), "tiles", label="reference") as progress:
+                    progress.advance(kept)
+                    tasks = [Task(f"tiles {group[0].index}..{group[-1].index}",
+                                  (group, args.spp, args.max_depth, args.seed), len(group))
+                             for group in (todo[i:i + args.ray_chunk] for i in range(0, len(todo), args.ray_chunk))]
+                    for part in flatten(run_tasks(ray, render_tiles, tasks, (scene,), progress), progress):
+                        store.save(part)
+                        parts[part.tile.index] = part
+            else:
+                with Progress(len(tiles), "tiles", label="reference") as progress:
+                    progress.advance(kept)
+                    for part in iter_tiles(scene, todo, args.spp, args.max_depth, args.seed):
+                        store.save(part)
+                        parts[part.tile.index] = part
+                        progress.advance(1)
+        except (KeyboardInterrupt, InputError) as exc:
+            if len(parts) == 0:
+                store.remove()  # nothing to go on from: the folder as it was
+                raise
+            where = (f"{len(parts)} of {len(tiles)} tiles kept in {store.folder}; the same command with --resume "
+                     "renders the rest")
+            if isinstance(exc, InputError):
+                raise InputError(f"{exc}; {where}") from None
+            print(f"deltafield: interrupted; {where}", file=sys.stderr)
+            return 130
+        result = render_reference(scene, args.spp, args.max_depth, args.seed, tile_px,
+                                  tile_renders=[parts[tile.index] for tile in tiles])
     background = result.mu if use_mu else scene.background_rgb
     write_files_atomically(args.out, reference_files(background, result))
+    if tiles is not None:
+        store.remove()
     seconds = sum(result.seconds.values())
     tiled = "" if tiles is None else f" in {len(tiles)} tiles of {tile_px} px"
     print(

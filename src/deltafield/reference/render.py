@@ -15,7 +15,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable
+from typing import Iterable, Iterator
 
 import numpy as np
 
@@ -309,6 +309,12 @@ def render_tiles(scene: Scene, tiles: list[Tile], spp: int, max_depth: int = DEF
     """mu, rho (each tile's mu and rho with the tile's seed: common random
     numbers) and the mask of each of ``tiles``: the same bytes in any process
     and with any grouping of the tiles (a ``--ray`` task's)."""
+    return list(iter_tiles(scene, tiles, spp, max_depth, seed))
+
+
+def iter_tiles(scene: Scene, tiles: list[Tile], spp: int, max_depth: int = DEFAULT_MAX_DEPTH,
+               seed: int = 0) -> Iterator[TileRender]:
+    """:func:`render_tiles`, each tile as soon as it is done (the scenes built once)."""
     _check_render_args(scene, spp, max_depth)
     variant = select_variant()
     import mitsuba as mi
@@ -317,7 +323,6 @@ def render_tiles(scene: Scene, tiles: list[Tile], spp: int, max_depth: int = DEF
     mitsuba_mu = mi.load_dict(mitsuba_scene_dict(scene, include_synthetic=False, max_depth=max_depth))
     mitsuba_rho = mi.load_dict(mitsuba_scene_dict(scene, include_synthetic=True, max_depth=max_depth))
     build_s = time.perf_counter() - t0
-    out = []
     for tile in tiles:
         seconds = {"build_scenes": build_s}
         build_s = 0.0  # counted with the first tile
@@ -330,8 +335,7 @@ def render_tiles(scene: Scene, tiles: list[Tile], spp: int, max_depth: int = DEF
         t0 = time.perf_counter()
         mask, coverage = object_mask(scene, mitsuba_rho, tile)
         seconds["object_mask"] = time.perf_counter() - t0
-        out.append(TileRender(tile, mu, rho, mask, coverage, variant, seconds))
-    return out
+        yield TileRender(tile, mu, rho, mask, coverage, variant, seconds)
 
 
 def render_reference(
