@@ -260,7 +260,7 @@ def test_spot_inner_exceeds_outer(cli, tmp_path):
     assert str(path) in line and "lights[1].inner_deg" in line
 
 
-@pytest.mark.parametrize("value", [-1.0, 25.0, float("nan"), "5", True])
+@pytest.mark.parametrize("value", [-1.0, 35.0, float("nan"), "5", True])
 def test_directional_angular_radius_out_of_range(cli, tmp_path, value):
     doc = base()
     doc["lights"][0]["angular_radius_deg"] = value

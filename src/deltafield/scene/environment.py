@@ -43,7 +43,7 @@ BIN_SIZE = (256, 128)
 COMPACT_CONTRAST = 4.0
 # A source's disc (from its patch's solid angle) at most this wide: the scene
 # format's limit of a soft light.
-MAX_SOURCE_RADIUS_DEG = 20.0
+MAX_SOURCE_RADIUS_DEG = 30.0
 
 
 class _Prefiltering:

@@ -110,8 +110,8 @@ class DirectionalSpec(Strict):
     direction: Vec3  # travel direction
     irradiance: RGB  # W/m^2
     # a disc seen from the scene, for soft shadows (docs/scene-format.md; the shadow maps' penumbra model
-    # holds for small discs: 20 degrees at most)
-    angular_radius_deg: Annotated[float, Field(strict=True, ge=0.0, le=20.0)] = 0.0
+    # is made for small discs: 30 degrees at most, a window near the scene)
+    angular_radius_deg: Annotated[float, Field(strict=True, ge=0.0, le=30.0)] = 0.0
 
 
 class SpotSpec(Strict):

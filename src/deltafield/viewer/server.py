@@ -351,7 +351,7 @@ class ViewerServer:
             el.on_update(self._guarded(lambda: core.set_light(index, elevation_deg=el.value)))
             power.on_update(self._guarded(lambda: core.set_light(index, intensity=power.value)))
             if spec["type"] == "directional":
-                disc = gui.add_slider(f"{prefix}disc radius °", 0.0, 20.0, 0.5,
+                disc = gui.add_slider(f"{prefix}disc radius °", 0.0, 30.0, 0.5,
                                       float(spec.get("angular_radius_deg", 0.0)),
                                       hint="the light seen as a disc: its shadows' penumbra (0: a point)")
                 disc.on_update(self._guarded(lambda: core.set_light(index, angular_radius_deg=disc.value)))
