@@ -12,6 +12,7 @@ from deltafield.cli import main
 from deltafield.errors import InputError
 from deltafield.gpu.lpv import LPVGrid, SHVolumes
 from deltafield.gpu.passes.cone_gather import ConeGatherPass
+from deltafield.gpu.passes.cone_pack import DELTA_PACKS, REAL_PACKS, ConePackPass, make_packs
 from deltafield.gpu.passes.downsample import DownsamplePass, mip_texture
 from deltafield.gpu.passes.gbuffer import GBufferPass
 from deltafield.gpu.passes.publish import PublishPass
@@ -148,8 +149,13 @@ def _gpu_volumes(ctx, vol, environment=None):
         for tex in emission[name].textures[0]:
             down.run(texture=tex)
     sky = np.zeros((1, 1, 3)) if environment is None else environment
-    return ConeVolumes(sigma["sigma_real"], sigma["sigma_object"], emission["emission_real"],
-                       emission["emission_delta"], emission["emission_object"], _environment_texture(ctx, sky))
+    volumes = ConeVolumes(sigma["sigma_real"], sigma["sigma_object"], emission["emission_real"],
+                          emission["emission_delta"], emission["emission_object"], _environment_texture(ctx, sky))
+    volumes.real_pack = make_packs(ctx, n, REAL_PACKS, "real_pack")
+    volumes.delta_pack = make_packs(ctx, n, DELTA_PACKS, "delta_pack")
+    for part, packs in (("real", volumes.real_pack), ("delta", volumes.delta_pack)):
+        ConePackPass(ctx).run(volumes=volumes, packs=packs, part=part)
+    return volumes
 
 
 @pytest.mark.parametrize("object_opacity", ["extinction", "coverage"])

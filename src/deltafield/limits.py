@@ -129,6 +129,7 @@ def gpu_objects(scene) -> dict[str, int]:
     peak of a frame (the real scene's own G-buffer exists while the panels are drawn)."""
     from .gpu.passes.dir_gather import VPL_FLOATS
     from .methods.dir import MAX_VPLS
+    from .gpu.passes.cone_pack import DELTA_PACKS, REAL_PACKS
     from .methods.dvct import SURFEL_RESOLUTION
 
     s, cam = scene.settings, scene.camera
@@ -171,7 +172,8 @@ def gpu_objects(scene) -> dict[str, int]:
         mips = _mip_cells(n)
         emission = 3 * (3 * cells * SH_CELL_FIELD + 3 * mips * RGBA32F)  # real, delta, object, mipmapped
         extinction = 2 * mips * F32  # real and O, one channel, mipmapped
-        parts["dvct: emission and extinction volumes"] = emission + extinction
+        packs = (REAL_PACKS + DELTA_PACKS) * mips * RGBA32F  # what the cones read of them, mipmapped
+        parts["dvct: emission and extinction volumes, their packs"] = emission + extinction + packs
         env_w, env_h = _environment_texels(scene)
         scale = s.dvct_gather_scale
         low = 0 if scale == 1 else -(-cam.width // scale) * -(-cam.height // scale) * RGBA32F

@@ -25,7 +25,7 @@ neither O nor the delta.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -33,6 +33,7 @@ from ..errors import InputError
 from ..gpu.lpv import SHVolumes
 from ..gpu.occlusion import fill_enclosed, object_opacity
 from ..gpu.passes.cone_gather import ConeGatherPass
+from ..gpu.passes.cone_pack import DELTA_PACKS, REAL_PACKS, ConePackPass, make_packs
 from ..gpu.passes.downsample import DownsamplePass, mip_texture
 from ..gpu.passes.publish import PublishPass
 from ..gpu.passes.surfel_light import SurfelLightPass, sample_surfels
@@ -59,9 +60,13 @@ class ConeVolumes:
     delta: SHVolumes
     object: SHVolumes
     environment: object
+    # What the cones read of the above (gpu/passes/cone_pack.py): made from them.
+    real_pack: list = field(default_factory=list)
+    delta_pack: list = field(default_factory=list)
 
     def release(self) -> None:
-        for obj in (self.sigma_real, self.sigma_object, self.real, self.delta, self.object, self.environment):
+        for obj in (self.sigma_real, self.sigma_object, self.real, self.delta, self.object, self.environment,
+                    *self.real_pack, *self.delta_pack):
             obj.release()
 
 
@@ -136,6 +141,11 @@ class DVCTRenderer(RSMInjection, DRRenderer):
             environment_texture(ctx, self.scene.environment, s.dvct_cones))
         for texture in (self.volumes.sigma_real, self.volumes.sigma_object):
             self.downsample_pass.run(texture=texture)
+        self.pack_pass = ConePackPass.shared(ctx)
+        self.volumes.real_pack = make_packs(ctx, n, REAL_PACKS, "dvct.real_pack")
+        self.volumes.delta_pack = make_packs(ctx, n, DELTA_PACKS, "dvct.delta_pack")
+        for part, packs in (("real", self.volumes.real_pack), ("delta", self.volumes.delta_pack)):
+            self.pack_pass.run(volumes=self.volumes, packs=packs, part=part)  # the extinction; no emission yet
         self.gather_targets = self.gather_pass.make_targets(self.gbuffer.size, self.direct_tex,
                                                             s.dvct_gather_scale)
         self.surfel_light = None if self.scene.environment is None else self._light_surfels()
@@ -167,6 +177,7 @@ class DVCTRenderer(RSMInjection, DRRenderer):
             if self.surfel_light is not None:
                 self.inject_field_pass.run(rsm=self.surfel_light[1], grid=self.grid, settings=s, atlas=self.atlas)
             self._publish(self.volumes.real)
+            self.pack_pass.run(volumes=self.volumes, packs=self.volumes.real_pack, part="real")
             return
         with self._real_scene_gbuffer("photo_radiance") as gbuffer_mu:
             seen = photo_radiance.CameraView.of(self, gbuffer_mu)
@@ -189,6 +200,7 @@ class DVCTRenderer(RSMInjection, DRRenderer):
             finally:
                 surfels.release()
         self._publish(self.volumes.real)
+        self.pack_pass.run(volumes=self.volumes, packs=self.volumes.real_pack, part="real")
 
     def _publish(self, volumes: SHVolumes, triple=None) -> None:
         """An atlas triple (default its VPLs) into ``volumes``' textures and their mip chains."""
@@ -208,6 +220,7 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         with stage("propagate"):  # the volumes' work: no propagation, their mip chains
             self._publish(self.volumes.delta)  # the atlas's second triple: every VPL but O's
             self._publish(self.volumes.object, self.atlas.everything)  # its first: O's own VPLs
+            self.pack_pass.run(volumes=self.volumes, packs=self.volumes.delta_pack, part="delta")
         with stage("composite"):
             self.gather(self.gbuffer)
 

@@ -10,11 +10,17 @@
 const int MAX_CONES = 64;
 const float T_MIN = 0.01;
 
-uniform sampler3D u_sigma_real;     // extinction, 1/m, mip chain
-uniform sampler3D u_sigma_object;   // O's: extinction, or coverage with OBJECT_COVERAGE
-uniform sampler3D u_real_r, u_real_g, u_real_b;     // emission SH (intensity per cell), mip chain
-uniform sampler3D u_delta_r, u_delta_g, u_delta_b;     // the delta's VPLs but O's own
-uniform sampler3D u_object_r, u_object_g, u_object_b;  // O's own VPLs
+// The volumes, packed (gpu/passes/cone_pack.comp.glsl has the layout), mip chains:
+// the real scene's band-1 emission (intensity per cell) and extinction (1/m);
+// the delta's VPLs but O's own, O's own VPLs, and O's opacity (extinction, or
+// coverage with OBJECT_COVERAGE).
+uniform sampler3D u_real_pack0, u_real_pack1, u_real_pack2;
+uniform sampler3D u_delta_pack0, u_delta_pack1, u_delta_pack2, u_delta_pack3, u_delta_pack4;
+// 0: the emission is taken as black and only the extinction read (the surfels,
+// which only the environment lights: surfel_light.frag.glsl).
+#ifndef CONE_EMISSION
+#define CONE_EMISSION 1
+#endif
 uniform sampler2D u_environment;    // radiance at infinity, prefiltered to the cones' aperture,
                                     // world lat-long (scene/environment.py); black without one
 uniform int u_cone_count;
@@ -38,13 +44,12 @@ vec3 environment_radiance(vec3 d) {
     return textureLod(u_environment, vec2(phi / (2.0 * PI), theta / PI), 0.0).rgb;
 }
 
-// The band-1 part of a cell's coefficients along ``toward``, over SH_COS1: with
-// max(0, .) the intensity of its emitters as one clamped-cosine lobe
+// The band-1 coefficients of R, G and B along ``toward``, over SH_COS1: with
+// max(0, .) the intensity of a cell's emitters as one clamped-cosine lobe
 // (oracle/cones.py: lobe_intensity). The two-band evaluation would send light
 // along the surface and behind it.
-vec3 emission(sampler3D r, sampler3D g, sampler3D b, vec3 uvw, float lod, vec3 toward) {
-    return vec3(dot(textureLod(r, uvw, lod).yzw, toward), dot(textureLod(g, uvw, lod).yzw, toward),
-                dot(textureLod(b, uvw, lod).yzw, toward)) / SH_COS1;
+vec3 lobe(vec3 r, vec3 g, vec3 b, vec3 toward) {
+    return vec3(dot(r, toward), dot(g, toward), dot(b, toward)) / SH_COS1;
 }
 
 // Irradiance at a receiver (x, n) in rho and in mu: the emission volumes' light
@@ -73,11 +78,21 @@ void cone_trace_pair(vec3 x, vec3 n, bool object_receiver, out vec3 e_rho, out v
             float lod = log2(footprint / s);
             float dt = footprint;
             vec3 uvw = cell / n_cells;
-            vec3 real = emission(u_real_r, u_real_g, u_real_b, uvw, lod, toward);
-            vec3 delta = emission(u_delta_r, u_delta_g, u_delta_b, uvw, lod, toward);
-            vec3 own = emission(u_object_r, u_object_g, u_object_b, uvw, lod, toward);
-            float sigma_real = textureLod(u_sigma_real, uvw, lod).r;
-            float sigma_object = object_receiver ? 0.0 : textureLod(u_sigma_object, uvw, lod).r;
+            vec4 r0 = textureLod(u_real_pack0, uvw, lod);
+            float sigma_real = r0.w;
+#if CONE_EMISSION
+            vec3 real = lobe(r0.xyz, textureLod(u_real_pack1, uvw, lod).xyz, textureLod(u_real_pack2, uvw, lod).xyz,
+                             toward);
+            vec4 p0 = textureLod(u_delta_pack0, uvw, lod), p1 = textureLod(u_delta_pack1, uvw, lod);
+            vec4 p2 = textureLod(u_delta_pack2, uvw, lod), p3 = textureLod(u_delta_pack3, uvw, lod);
+            vec4 p4 = textureLod(u_delta_pack4, uvw, lod);
+            vec3 delta = lobe(p0.xyz, vec3(p0.w, p1.xy), vec3(p1.zw, p2.x), toward);
+            vec3 own = lobe(p2.yzw, p3.xyz, vec3(p3.w, p4.xy), toward);
+            float sigma_object = object_receiver ? 0.0 : p4.z;
+#else
+            vec3 real = vec3(0.0), delta = vec3(0.0), own = vec3(0.0);
+            float sigma_object = object_receiver ? 0.0 : textureLod(u_delta_pack4, uvw, lod).z;
+#endif
             // Real light counts in full up to the surface that ends the cone: a
             // voxelized surface's emission shares its cells with its extinction,
             // which the filtering would put in front of it (oracle/cones.py).

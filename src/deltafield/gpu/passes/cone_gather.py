@@ -47,11 +47,19 @@ def _cone_table(cone_count: int) -> tuple[bytes, float]:
     return cones.tobytes(), float(omega)
 
 
+def cone_samplers(volumes) -> dict:
+    """common/cones.glsl's samplers: the ConeVolumes' packs and the environment."""
+    samplers = {f"u_real_pack{i}": tex for i, tex in enumerate(volumes.real_pack)}
+    samplers.update({f"u_delta_pack{i}": tex for i, tex in enumerate(volumes.delta_pack)})
+    samplers["u_environment"] = volumes.environment
+    return samplers
+
+
 class ConeGatherPass(RenderPass):
     name = "cone_gather"
     reads = {"gbuffer": "GBuffer of the receivers", "grid": "LPVGrid",
-             "volumes": "ConeVolumes: extinction of the real scene and O, emission of the real scene, the delta "
-                        "and O, the prefiltered environment"}
+             "volumes": "ConeVolumes: their packs (extinction of the real scene and O, emission of the real "
+                        "scene, the delta and O) and the prefiltered environment"}
     writes = {"targets": "GatherTargets: added to the direct irradiance, and alone"}
     options = {"cone_count": "cones per receiver (oracle.cones.CONE_COUNTS)",
                "start_cells": "where cones start, in cells from the surface",
@@ -85,11 +93,7 @@ class ConeGatherPass(RenderPass):
         prog, vao, up, up_vao = self._programs(object_opacity)
         targets.alone.clear(0.0, 0.0, 0.0, 0.0)
         samplers = {"u_pos_id": gbuffer.pos_id, "u_normal": gbuffer.normal, "u_albedo": gbuffer.albedo}
-        samplers.update(u_sigma_real=volumes.sigma_real, u_sigma_object=volumes.sigma_object,
-                        u_environment=volumes.environment)
-        for prefix, triple in (("u_real", volumes.real.textures[0]), ("u_delta", volumes.delta.textures[0]),
-                               ("u_object", volumes.object.textures[0])):
-            samplers.update({f"{prefix}_{ch}": tex for ch, tex in zip("rgb", triple)})
+        samplers.update(cone_samplers(volumes))
         bind_textures(prog, samplers)
         self.cone_uniforms(prog, grid, cone_count, start_cells)
         prog["u_scale"].value = targets.scale

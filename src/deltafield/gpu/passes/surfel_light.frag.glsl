@@ -1,6 +1,6 @@
 // The environment's light on surfels (surfel_light.py): each texel of the
 // surfel textures is a patch of surface; its irradiance from the environment by
-// the cones (common/cones.glsl, emission volumes bound black), in rho and in mu,
+// the cones (common/cones.glsl with CONE_EMISSION 0: the extinction only), in rho and in mu,
 // written as one RSM texel (rsm.frag.glsl's layout) of the chosen world.
 #include "common/cones.glsl"
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from .. import programs
 from .base import RenderPass, bind_textures
-from .cone_gather import ConeGatherPass
+from .cone_gather import ConeGatherPass, cone_samplers
 
 
 @dataclass
@@ -101,13 +101,11 @@ class SurfelLightPass(RenderPass):
     def __init__(self, ctx):
         super().__init__(ctx)
         self._variants: dict[str, object] = {}
-        # The emission volumes the cone code samples: black, so only the environment lights the surfels.
-        self.black = ctx.texture3d((1, 1, 1), 4, np.zeros(4, np.float32).tobytes(), dtype="f4")
-        self.black.label = "surfel_light.black"
 
     def _program(self, object_opacity: str):
         if object_opacity not in self._variants:
-            defines = {"OBJECT_COVERAGE": int(object_opacity == "coverage")}
+            # CONE_EMISSION 0: the cones read only the extinction, so only the environment lights the surfels.
+            defines = {"OBJECT_COVERAGE": int(object_opacity == "coverage"), "CONE_EMISSION": 0}
             prog = programs.program(self.ctx, "surfel_light", ("vert", "frag"), defines, vertex="fullscreen")
             self._variants[object_opacity] = (prog, self.ctx.vertex_array(prog, []))
         return self._variants[object_opacity]
@@ -130,9 +128,8 @@ class SurfelLightPass(RenderPass):
 
         prog, vao = self._program(object_opacity)
         samplers = {"u_surfel_pos_id": surfels.pos_id, "u_surfel_normal": surfels.normal,
-                    "u_surfel_albedo_area": surfels.albedo_area, "u_sigma_real": volumes.sigma_real,
-                    "u_sigma_object": volumes.sigma_object, "u_environment": volumes.environment}
-        samplers.update({f"u_{kind}_{ch}": self.black for kind in ("real", "delta", "object") for ch in "rgb"})
+                    "u_surfel_albedo_area": surfels.albedo_area}
+        samplers.update(cone_samplers(volumes))
         bind_textures(prog, samplers)
         ConeGatherPass.cone_uniforms(prog, grid, cone_count, start_cells)
         prog["u_first_object_id"].value = float(first_object_id)
