@@ -180,10 +180,11 @@ def test_cone_gather_matches_the_oracle(ctx, object_opacity):
     normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
     gpass = GBufferPass(ctx)
     gbuffer = gpass.make_targets(size, "test")
-    gbuffer.pos_id.write(np.concatenate([points, np.ones((2, 4, 1))], -1).astype("f4").tobytes())
-    gbuffer.normal.write(np.concatenate([normals, np.zeros((2, 4, 1))], -1).astype("f4").tobytes())
     is_object = np.zeros((2, 4, 1))
     is_object[1] = 1.0
+    # ids: 1 on the real receivers, 2 (the first of O's) on O's
+    gbuffer.pos_id.write(np.concatenate([points, 1.0 + is_object], -1).astype("f4").tobytes())
+    gbuffer.normal.write(np.concatenate([normals, np.zeros((2, 4, 1))], -1).astype("f4").tobytes())
     gbuffer.albedo.write(np.concatenate([np.ones((2, 4, 3)), is_object], -1).astype("f4").tobytes())
     direct = ctx.texture(size, 4, dtype="f4")
     gather = ConeGatherPass(ctx)
@@ -193,7 +194,7 @@ def test_cone_gather_matches_the_oracle(ctx, object_opacity):
     for count in (9, 64):
         targets.into_direct.clear(0.0, 0.0, 0.0, 0.0)
         gather.run(gbuffer=gbuffer, grid=grid, volumes=volumes, targets=targets, cone_count=count, start_cells=1.0,
-                   object_opacity=object_opacity)
+                   object_opacity=object_opacity, first_object_id=2)
         got = np.frombuffer(targets.gather.read(), np.float32).reshape(2, 4, 4)[..., :3]
         want = np.zeros((2, 4, 3))
         for j in range(2):
@@ -334,3 +335,23 @@ def test_photo_radiance_needs_a_photo(ctx):
     scene = _tiny(dvct_real_radiance="photo")  # the demo's background is a render of its real scene
     with pytest.raises(InputError, match="dvct_real_radiance: \"photo\" needs a photo"):
         open_renderer(scene, ctx)
+
+
+def test_the_automatic_gather_follows_the_cells_on_screen():
+    from deltafield.gpu.lpv import grid_for
+    from deltafield.methods.dvct import MAX_GATHER_SCALE, gather_scale
+
+    small, large = demo_scene(320, 240), demo_scene(640, 480)
+    scales = [gather_scale(scene, grid_for(scene)) for scene in (small, large)]
+    assert 1 <= scales[0] < scales[1] <= MAX_GATHER_SCALE  # twice the pixels a cell: a coarser gather
+    assert scales[1] in (2 * scales[0], 2 * scales[0] + 1)
+    assert gather_scale(small.with_settings(dvct_gather_scale=2), grid_for(small)) == 2
+
+
+def test_gather_scale_on_the_command_line(cli, tmp_path):
+    for value in ("auto", "8"):
+        run = cli("demo", "--out", tmp_path / value, "--rsm-resolution", "64", "--lpv-resolution", "8",
+                  "--dvct-gather-scale", value)
+        assert run.rc == 0, run.err
+    run = cli("demo", "--out", tmp_path / "bad", "--dvct-gather-scale", "3")
+    assert run.rc == 2 and "--dvct-gather-scale" in run.err and not (tmp_path / "bad").exists()

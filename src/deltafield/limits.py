@@ -130,7 +130,8 @@ def gpu_objects(scene) -> dict[str, int]:
     from .gpu.passes.dir_gather import VPL_FLOATS
     from .methods.dir import MAX_VPLS
     from .gpu.passes.cone_pack import DELTA_PACKS, REAL_PACKS
-    from .methods.dvct import SURFEL_RESOLUTION
+    from .gpu.lpv import grid_for
+    from .methods.dvct import SURFEL_RESOLUTION, gather_scale
 
     s, cam = scene.settings, scene.camera
     pixels, texels, n = cam.width * cam.height, s.rsm_resolution ** 2, s.lpv_resolution
@@ -175,7 +176,7 @@ def gpu_objects(scene) -> dict[str, int]:
         packs = (REAL_PACKS + DELTA_PACKS) * mips * RGBA32F  # what the cones read of them, mipmapped
         parts["dvct: emission and extinction volumes, their packs"] = emission + extinction + packs
         env_w, env_h = _environment_texels(scene)
-        scale = s.dvct_gather_scale
+        scale = gather_scale(scene, grid_for(scene))
         low = 0 if scale == 1 else -(-cam.width // scale) * -(-cam.height // scale) * RGBA32F
         surfel_rsms = 2 * surfel_side ** 2 * (4 * RGBA32F + DEPTH) if surfels else 0  # the environment's bounce
         parts["dvct: gather targets, environment"] = pixels * RGBA32F + low + env_w * env_h * 3 * F32 + surfel_rsms
@@ -231,7 +232,11 @@ def seconds(scene) -> tuple[float, float, float]:
         sets = 3 if getattr(s, "dir_visibility", "none") == "object" else 2  # delta, (blocked,) object
         gather = pixels * sets * s.dir_vpls * S_PER_PIXEL_VPL
     if s.method == "dvct":
-        gather = pixels / s.dvct_gather_scale ** 2 * s.dvct_cones * s.lpv_resolution * S_PER_GATHER_CONE_CELL
+        from .gpu.lpv import grid_for
+        from .methods.dvct import gather_scale
+
+        gather = pixels / gather_scale(scene, grid_for(scene)) ** 2 * s.dvct_cones * s.lpv_resolution * \
+            S_PER_GATHER_CONE_CELL
     frame += gather
     outputs = pixels * S_OUTPUT_PER_PIXEL + (cells * S_OUTPUT_PER_CELL if volume else 0.0)
     if s.method != "dlpv":  # the delta-only panel relights the real scene: every light's maps, the gather again

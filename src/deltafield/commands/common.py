@@ -34,11 +34,18 @@ def add_setting_overrides(parser: argparse.ArgumentParser) -> None:
         if field.name == "method":
             group.add_argument(flag(field.name), choices=method_names(), help=help_text)
         elif choices(kind):
-            group.add_argument(flag(field.name), choices=choices(kind), type=type(choices(kind)[0]), help=help_text)
+            kinds = {type(c) for c in choices(kind)}
+            convert = _number_or_word if len(kinds) > 1 else kinds.pop()
+            group.add_argument(flag(field.name), choices=choices(kind), type=convert, help=help_text)
         elif kind is bool:
             group.add_argument(flag(field.name), type=parse_bool, metavar="true|false", help=help_text)
         else:
             group.add_argument(flag(field.name), type=kind, help=help_text)
+
+
+def _number_or_word(text: str):
+    """A choice among integers and words (``--dvct-gather-scale 4`` or ``auto``)."""
+    return int(text) if text.lstrip("-").isdigit() else text
 
 
 def setting_overrides(args: argparse.Namespace) -> dict:

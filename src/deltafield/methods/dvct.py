@@ -75,6 +75,27 @@ class ConeVolumes:
 SURFEL_RESOLUTION = 128
 
 
+# The largest automatic gather scale (pixels per gather pixel along each axis).
+MAX_GATHER_SCALE = 16
+
+
+def gather_scale(scene, grid) -> int:
+    """``dvct_gather_scale``, with ``auto`` resolved: the size in pixels of a volume
+    cell at the volume's far side (its centre's distance plus half its diagonal),
+    1 to MAX_GATHER_SCALE. The indirect delta varies no faster than the cells,
+    so one gather per cell loses nothing the upsampling keeps (docs/evaluation.md:
+    one per 8 pixels at 320 x 240, about a cell there, gave the same errors as
+    one per 4; one per 16, two cells, did not)."""
+    setting = scene.settings.dvct_gather_scale
+    if setting != "auto":
+        return int(setting)
+    half_diagonal = 0.5 * np.sqrt(3.0) * grid.cell_size_m * grid.resolution
+    centre = grid.origin_world + 0.5 * grid.cell_size_m * grid.resolution
+    far_m = float(np.linalg.norm(centre - scene.camera.centre_world)) + half_diagonal
+    cell_px = min(scene.camera.fx, scene.camera.fy) * grid.cell_size_m / far_m
+    return int(np.clip(np.floor(cell_px), 1, MAX_GATHER_SCALE))
+
+
 def environment_texture(ctx, environment, cone_count: int):
     """The environment as the cones see it (black, 1 texel, without one)."""
     import moderngl
@@ -147,7 +168,7 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         for part, packs in (("real", self.volumes.real_pack), ("delta", self.volumes.delta_pack)):
             self.pack_pass.run(volumes=self.volumes, packs=packs, part=part)  # the extinction; no emission yet
         self.gather_targets = self.gather_pass.make_targets(self.gbuffer.size, self.direct_tex,
-                                                            s.dvct_gather_scale)
+                                                            gather_scale(self.scene, grid))
         self.surfel_light = None if self.scene.environment is None else self._light_surfels()
 
     def _light_surfels(self):
@@ -228,7 +249,7 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         s = self.scene.settings
         self.gather_pass.run(gbuffer=gbuffer, grid=self.grid, volumes=self.volumes, targets=self.gather_targets,
                              cone_count=s.dvct_cones, start_cells=s.dvct_start_cells,
-                             object_opacity=s.dvct_object_opacity)
+                             object_opacity=s.dvct_object_opacity, first_object_id=len(self.real) + 1)
 
     def relight_real_scene(self, gbuffer_mu) -> None:
         super().relight_real_scene(gbuffer_mu)

@@ -86,9 +86,11 @@ class Settings:
         2.0, "where `dvct`'s cones start, in cells along the receiver's normal: a trilinear sample reads cells up to "
         "one cell from where it is taken and a surface lies anywhere in its cell, so nearer than two cells a cone "
         "reads its own surface's opacity and emission", unit="cells", ge=0.5, le=4.0)
-    dvct_gather_scale: Literal[1, 2, 4] = setting(
-        4, "`dvct` gathers one pixel per scale x scale and brings it to every pixel by a depth- and normal-aware "
-        "upsampling (docs/evaluation.md measures the error it costs)", unit="pixels")
+    dvct_gather_scale: Literal["auto", 1, 2, 4, 8, 16] = setting(
+        "auto", "`dvct` gathers one pixel per scale x scale and brings it to every pixel by a depth- and "
+        "normal-aware upsampling; `auto`: about one gather per volume cell on screen (the cell's size in pixels at "
+        "the far side of the volume, 1 to 16), the finest the volume's light varies at (docs/evaluation.md "
+        "measures the error it costs)", unit="pixels")
     environment_lights: int = setting(
         16, "the methods that need point lights (all but `dvct`) get the environment light median-cut into this "
         "many directional lights, each with its own shadow maps", ge=1, le=4096)
@@ -168,6 +170,9 @@ def settings_model():
 
 def _type_name(kind) -> str:
     if choices(kind):
+        kinds = {type(c) for c in choices(kind)}
+        if kinds == {int, str}:
+            return "integer or string"
         return "integer" if isinstance(choices(kind)[0], int) else "string"
     return {int: "integer", float: "float", bool: "bool", str: "string"}[kind]
 

@@ -63,7 +63,8 @@ class ConeGatherPass(RenderPass):
     writes = {"targets": "GatherTargets: added to the direct irradiance, and alone"}
     options = {"cone_count": "cones per receiver (oracle.cones.CONE_COUNTS)",
                "start_cells": "where cones start, in cells from the surface",
-               "object_opacity": "how O's cells are read: extinction or coverage (settings.dvct_object_opacity)"}
+               "object_opacity": "how O's cells are read: extinction or coverage (settings.dvct_object_opacity)",
+               "first_object_id": "the G-buffer ids from here on are O's (its receivers take E_rho)"}
 
     def __init__(self, ctx):
         super().__init__(ctx)
@@ -89,13 +90,15 @@ class ConeGatherPass(RenderPass):
                              scale)
 
     def run(self, *, gbuffer, grid, volumes, targets: GatherTargets, cone_count: int, start_cells: float,
-            object_opacity: str) -> None:
+            object_opacity: str, first_object_id: int) -> None:
         prog, vao, up, up_vao = self._programs(object_opacity)
         targets.alone.clear(0.0, 0.0, 0.0, 0.0)
-        samplers = {"u_pos_id": gbuffer.pos_id, "u_normal": gbuffer.normal, "u_albedo": gbuffer.albedo}
+        samplers = {"u_pos_id": gbuffer.pos_id, "u_normal": gbuffer.normal}
         samplers.update(cone_samplers(volumes))
         bind_textures(prog, samplers)
         self.cone_uniforms(prog, grid, cone_count, start_cells)
+        for program in (prog, up):
+            program["u_first_object_id"].value = float(first_object_id)
         prog["u_scale"].value = targets.scale
         prog["u_gbuffer_size"].value = gbuffer.size
         if targets.scale == 1:

@@ -9,8 +9,8 @@
 
 uniform sampler2D u_pos_id;
 uniform sampler2D u_normal;
-uniform sampler2D u_albedo;
 uniform sampler2D u_gather;         // reduced resolution
+uniform float u_first_object_id;    // ids from here on are O's (its pixels take E_rho, the others the delta)
 
 layout(location = 0) out vec4 out_irradiance;
 layout(location = 1) out vec4 out_gather;
@@ -20,7 +20,7 @@ void main() {
     vec4 pos_id = texelFetch(u_pos_id, st, 0);
     if (pos_id.w == 0.0) { out_irradiance = vec4(0.0); out_gather = vec4(0.0); return; }
     vec3 n = texelFetch(u_normal, st, 0).xyz;
-    bool object_px = texelFetch(u_albedo, st, 0).a > 0.5;
+    bool object_px = pos_id.w >= u_first_object_id;
     ivec2 gather_size = textureSize(u_gather, 0);
     vec2 q = (vec2(st) + 0.5) / float(u_scale) - 0.5;
     ivec2 q0 = ivec2(floor(q));
@@ -32,7 +32,7 @@ void main() {
             ivec2 g = clamp(q0 + ivec2(i, j), ivec2(0), gather_size - 1);
             ivec2 r = representative(g);
             vec4 r_pos = texelFetch(u_pos_id, r, 0);
-            if (r_pos.w == 0.0 || (texelFetch(u_albedo, r, 0).a > 0.5) != object_px) continue;
+            if (r_pos.w == 0.0 || (r_pos.w >= u_first_object_id) != object_px) continue;
             vec3 r_n = texelFetch(u_normal, r, 0).xyz;
             float alike = pow(max(dot(n, r_n), 0.0), 8.0)
                 * exp(-abs(dot(n, r_pos.xyz - pos_id.xyz)) / (0.5 * u_cell_size_m));

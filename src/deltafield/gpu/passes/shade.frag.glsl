@@ -12,21 +12,29 @@ uniform float u_normal_offset_slope_m;  // plus this much times (1 - cos) toward
 // constant bias there spans centimetres and erases contact shadows.
 uniform float u_depth_bias_m;
 // Soft light (a directional light of angular radius a; docs/radiometry.md): the
-// map without comparison for the blocker search, and the map's geometry.
+// map without comparison for the blocker search, and the map's geometry. A
+// variant of its own (SOFT_SHADOWS): compiled in, the soft path's loops tripled
+// the hard test's cost on llvmpipe even where a uniform skipped them.
+#ifndef SOFT_SHADOWS
+#define SOFT_SHADOWS 0
+#endif
+#if SOFT_SHADOWS
 uniform sampler2D u_depth_raw;
-uniform float u_tan_radius;      // tan a; 0: a point, the hard test
+uniform float u_tan_radius;      // tan a
 uniform float u_depth_span_m;    // metres per unit of window depth
 uniform float u_map_size_m;      // the map's edge in metres
 uniform mat3 u_light_basis;      // rows: right, up, forward (travel) of the light's map
 
 const int BLOCKER_TAPS = 16;
 const int FILTER_TAPS = 32;
+#endif
 // The blocker search reaches at most this share of the map's edge (its 16 taps
 // would step over thin blockers farther out).
 const float MAX_SEARCH_SHARE = 0.125;
 
 layout(location = 0) out vec4 out_irradiance;
 
+#if SOFT_SHADOWS
 // Tap i of count on the unit disc: a golden-angle spiral, the same every frame.
 vec2 disc_tap(int i, int count) {
     float r = sqrt((float(i) + 0.5) / float(count));
@@ -67,6 +75,8 @@ float soft_visibility(vec3 coord, vec3 n) {
     return lit / float(FILTER_TAPS);
 }
 
+#endif
+
 float visibility(vec3 pos_world, vec3 n, vec3 towards_light, float cos_in) {
     float offset_m = u_normal_offset_m + u_normal_offset_slope_m * (1.0 - cos_in);
     vec3 lookup = pos_world + n * offset_m + towards_light * u_depth_bias_m;
@@ -74,8 +84,11 @@ float visibility(vec3 pos_world, vec3 n, vec3 towards_light, float cos_in) {
     vec3 ndc = clip.xyz / clip.w;
     if (any(greaterThan(abs(ndc.xy), vec2(1.0)))) return 1.0;   // outside the map: unshadowed
     vec3 coord = ndc * 0.5 + 0.5;
-    if (u_tan_radius <= 0.0) return texture(u_shadow_map, coord);
+#if SOFT_SHADOWS
     return soft_visibility(coord, n);
+#else
+    return texture(u_shadow_map, coord);
+#endif
 }
 
 void main() {

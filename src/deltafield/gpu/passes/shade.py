@@ -25,8 +25,10 @@ class ShadePass(RenderPass):
 
     def __init__(self, ctx):
         super().__init__(ctx)
-        self.prog = programs.program(ctx, "shade", ("vert", "frag"), vertex="fullscreen")
-        self.vao = ctx.vertex_array(self.prog, [])
+        # The hard test, and the soft one for a light with an angular radius (its own variant).
+        self.programs = {soft: programs.program(ctx, "shade", ("vert", "frag"), {"SOFT_SHADOWS": int(soft)},
+                                                vertex="fullscreen") for soft in (False, True)}
+        self.vaos = {soft: ctx.vertex_array(prog, []) for soft, prog in self.programs.items()}
         import moderngl
 
         # The shadow map read as depth, not compared (a soft light's blocker search).
@@ -39,7 +41,8 @@ class ShadePass(RenderPass):
     def run(self, *, gbuffer, light, view, shadow_map, irradiance, clear: bool) -> None:
         import moderngl
 
-        ctx, prog = self.ctx, self.prog
+        soft = isinstance(light, DirectionalLight) and light.angular_radius_deg > 0.0
+        ctx, prog = self.ctx, self.programs[soft]
         irradiance.use()
         irradiance.viewport = (0, 0, *gbuffer.size)
         if clear:
@@ -63,16 +66,15 @@ class ShadePass(RenderPass):
         prog["u_normal_offset_m"].value = NORMAL_OFFSET_TEXELS * view.texel_size_m
         prog["u_normal_offset_slope_m"].value = NORMAL_OFFSET_SLOPE_TEXELS * view.texel_size_m
         prog["u_depth_bias_m"].value = DEPTH_BIAS_TEXELS * view.texel_size_m
-        soft = isinstance(light, DirectionalLight) and light.angular_radius_deg > 0.0
-        prog["u_tan_radius"].value = float(np.tan(np.radians(light.angular_radius_deg))) if soft else 0.0
         if soft:
+            prog["u_tan_radius"].value = float(np.tan(np.radians(light.angular_radius_deg)))
             shadow_map.use(3)
             self.raw_depth.use(3)
             prog["u_depth_raw"].value = 3
             prog["u_depth_span_m"].value = float(view.depth_span_m)
             prog["u_map_size_m"].value = float(view.texel_size_m * shadow_map.size[0])
             prog["u_light_basis"].write(view.basis.T.astype("f4").tobytes())  # as rsm.py: rows -> GLSL rows
-        self.vao.render(moderngl.TRIANGLES, vertices=3)
+        self.vaos[soft].render(moderngl.TRIANGLES, vertices=3)
         if soft:
             self.raw_depth.clear(3)
         ctx.disable(moderngl.BLEND)
