@@ -171,7 +171,7 @@ def gpu_objects(scene) -> dict[str, int]:
         parts["volumes: delta, LPV of mu, O's opacity"] = delta + lpv_mu + opacity
     if method == "dvct":
         mips = _mip_cells(n)
-        emission = 3 * (3 * cells * SH_CELL_FIELD + 3 * mips * RGBA32F)  # real, delta, object, mipmapped
+        emission = 3 * (3 * cells * SH_CELL_FIELD + 3 * cells * RGBA32F)  # real, delta, object (level 0)
         extinction = 2 * mips * F32  # real and O, one channel, mipmapped
         packs = (REAL_PACKS + DELTA_PACKS) * mips * RGBA32F  # what the cones read of them, mipmapped
         parts["dvct: emission and extinction volumes, their packs"] = emission + extinction + packs

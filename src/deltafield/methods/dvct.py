@@ -156,9 +156,9 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         self.volumes = ConeVolumes(
             mip_texture(ctx, n, 1, "dvct.sigma_real", np.ascontiguousarray(sigma["real"]).tobytes()),
             mip_texture(ctx, n, 1, "dvct.sigma_object", np.ascontiguousarray(sigma["object"]).tobytes()),
-            SHVolumes(ctx, n, 1, "dvct.real", mipmapped=True),
-            SHVolumes(ctx, n, 1, "dvct.delta", mipmapped=True),
-            SHVolumes(ctx, n, 1, "dvct.object", mipmapped=True),
+            SHVolumes(ctx, n, 1, "dvct.real"),
+            SHVolumes(ctx, n, 1, "dvct.delta"),
+            SHVolumes(ctx, n, 1, "dvct.object"),
             environment_texture(ctx, self.scene.environment, s.dvct_cones))
         for texture in (self.volumes.sigma_real, self.volumes.sigma_object):
             self.downsample_pass.run(texture=texture)
@@ -224,11 +224,10 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         self.pack_pass.run(volumes=self.volumes, packs=self.volumes.real_pack, part="real")
 
     def _publish(self, volumes: SHVolumes, triple=None) -> None:
-        """An atlas triple (default its VPLs) into ``volumes``' textures and their mip chains."""
+        """An atlas triple (default its VPLs) into ``volumes``' textures (level 0 only:
+        the cones read the packs, which have their own mip chains)."""
         self.resolve(self.atlas.indirect if triple is None else triple, volumes)
         self.publish_pass.run(unpropagated=None, volumes=volumes)
-        for texture in volumes.textures[0]:
-            self.downsample_pass.run(texture=texture)
 
     # -- per frame ------------------------------------------------------------
     def light_passes(self, stage, index, light, view) -> None:
