@@ -71,14 +71,16 @@ class ConeGatherPass(RenderPass):
         self._variants: dict[str, tuple] = {}
 
     def _programs(self, object_opacity: str) -> tuple:
-        """(gather program, its vao, upsample program, its vao) reading O's cells
-        as ``object_opacity`` ("extinction" | "coverage"), compiled once each."""
+        """(gather program, its vao, upsample program, its vao, reduced-resolution
+        gather compute program) reading O's cells as ``object_opacity``
+        ("extinction" | "coverage"), compiled once each."""
         if object_opacity not in self._variants:
             defines = {"OBJECT_COVERAGE": int(object_opacity == "coverage")}
             gather = programs.program(self.ctx, "cone_gather", ("vert", "frag"), defines, vertex="fullscreen")
             upsample = programs.program(self.ctx, "cone_upsample", ("vert", "frag"), defines, vertex="fullscreen")
+            low = programs.program(self.ctx, "cone_gather", ("comp",), defines)
             self._variants[object_opacity] = (gather, self.ctx.vertex_array(gather, []), upsample,
-                                              self.ctx.vertex_array(upsample, []))
+                                              self.ctx.vertex_array(upsample, []), low)
         return self._variants[object_opacity]
 
     def make_targets(self, size, direct_tex, scale: int) -> GatherTargets:
@@ -91,20 +93,27 @@ class ConeGatherPass(RenderPass):
 
     def run(self, *, gbuffer, grid, volumes, targets: GatherTargets, cone_count: int, start_cells: float,
             object_opacity: str, first_object_id: int) -> None:
-        prog, vao, up, up_vao = self._programs(object_opacity)
+        prog, vao, up, up_vao, low = self._programs(object_opacity)
         targets.alone.clear(0.0, 0.0, 0.0, 0.0)
         samplers = {"u_pos_id": gbuffer.pos_id, "u_normal": gbuffer.normal}
         samplers.update(cone_samplers(volumes))
-        bind_textures(prog, samplers)
-        self.cone_uniforms(prog, grid, cone_count, start_cells)
-        for program in (prog, up):
-            program["u_first_object_id"].value = float(first_object_id)
-        prog["u_scale"].value = targets.scale
-        prog["u_gbuffer_size"].value = gbuffer.size
         if targets.scale == 1:
+            bind_textures(prog, samplers)
+            self.cone_uniforms(prog, grid, cone_count, start_cells)
+            prog["u_first_object_id"].value = float(first_object_id)
+            prog["u_scale"].value = 1
+            prog["u_gbuffer_size"].value = gbuffer.size
             self._draw(targets.into_direct, gbuffer.size, vao, blend=True)
             return
-        self._draw(targets.low_fbo, targets.low.size, vao, blend=False)
+        bind_textures(low, samplers)
+        self.cone_uniforms(low, grid, cone_count, start_cells)
+        low["u_first_object_id"].value = float(first_object_id)
+        low["u_scale"].value = targets.scale
+        low["u_gbuffer_size"].value = gbuffer.size
+        targets.low.bind_to_image(0, read=False, write=True)
+        low.run(-(-targets.low.size[0] // 8), -(-targets.low.size[1] // 8))
+        self.ctx.memory_barrier()
+        up["u_first_object_id"].value = float(first_object_id)
         bind_textures(up, dict(samplers, u_gather=targets.low))
         self.cone_uniforms(up, grid, cone_count, start_cells)
         up["u_scale"].value = targets.scale
