@@ -115,6 +115,19 @@ def plane_warp_maps(K_out, dist_out, size_out, world_to_camera_out, K_src, dist_
     return src[..., 0], src[..., 1]
 
 
+def skip_without_desk_data() -> None:
+    """Skip the calling test (or fixture) unless the desk clip's inputs are beside the checkout:
+    its camera is the desk example's, which reads the desk photo, its marker and the bunny."""
+    import pytest
+
+    from helpers import DESK_DATA, SHARED
+
+    for needed in (DESK_DATA / "real_static_scene.png", DESK_DATA / "marker.png",
+                   SHARED / "data" / "models" / "stanford-bunny.obj"):
+        if not needed.is_file():
+            pytest.skip(f"{needed} is not beside the checkout (../shared)")
+
+
 def desk_clip(frames: int = 16, size: tuple[int, int] = (320, 240), noise: float = 2.0, seed: int = 0,
               covered: tuple[int, ...] = (), cut_off: tuple[int, ...] = ()) -> Clip:
     """The clip: ``frames`` frames of ``size`` (a camera with the desk camera's focal

@@ -11,7 +11,7 @@ import shutil
 
 import pytest
 
-from helpers import DESK_DATA, SHARED, write_toml
+from helpers import write_toml
 from test_cluster import cluster, needs_ray  # noqa: F401  (the module's local Ray instance)
 from test_footage import _scene_doc
 
@@ -22,13 +22,10 @@ NOT_TIMING = ("timing",)  # wall clock: differs between any two runs
 
 @pytest.fixture(scope="module")
 def single(tmp_path_factory):
-    from clips import desk_clip, write_folder
+    from clips import desk_clip, skip_without_desk_data, write_folder
     from helpers import run_command
 
-    for needed in (DESK_DATA / "real_static_scene.png", DESK_DATA / "marker.png",
-                   SHARED / "data" / "models" / "stanford-bunny.obj"):
-        if not needed.is_file():
-            pytest.skip(f"{needed} is not beside the checkout (../shared)")
+    skip_without_desk_data()
     root = tmp_path_factory.mktemp("video")
     clip = desk_clip(FRAMES, (320, 240), covered=COVERED, cut_off=CUT_OFF)
     paths = write_folder(clip, root / "clip")

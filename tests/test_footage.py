@@ -20,7 +20,7 @@ import pytest
 from deltafield import footage
 from deltafield.cli import main
 from deltafield.errors import InputError
-from helpers import DESK_DATA, SHARED, demo, tiny_demo, write_toml
+from helpers import demo, tiny_demo, write_toml
 
 # -- smoothing and the policy, on poses whose truth is known -----------------------------
 
@@ -244,13 +244,9 @@ def _scene_doc(clip, frame0: Path, from_marker: bool = True) -> dict:
 @pytest.fixture(scope="module")
 def desk(tmp_path_factory):
     """The 16-frame 320x240 clip as a folder and a scene on it, composited once."""
-    from clips import desk_clip, write_folder
+    from clips import desk_clip, skip_without_desk_data, write_folder
 
-    # The clip's camera is the desk example's, which reads the desk data and the bunny.
-    for needed in (DESK_DATA / "real_static_scene.png", DESK_DATA / "marker.png",
-                   SHARED / "data" / "models" / "stanford-bunny.obj"):
-        if not needed.is_file():
-            pytest.skip(f"{needed} is not beside the checkout (../shared)")
+    skip_without_desk_data()
     root = tmp_path_factory.mktemp("desk_clip")
     clip = desk_clip(16, (320, 240), covered=COVERED, cut_off=CUT_OFF)
     paths = write_folder(clip, root / "clip")
