@@ -1,26 +1,29 @@
-"""``dvct``: delta voxel cone tracing (a first version; docs/evaluation.md
-says what it holds and what it does not yet).
+"""``dvct``: delta voxel cone tracing, the default method (docs/evaluation.md
+measures it; docs/radiometry.md, "Delta cone tracing", has its radiometry).
 
-The direct delta is ``dr``'s (shadow maps). The indirect delta is gathered at
-every receiver by cones through volumes on the LPV grid, each with a mip
-chain (``oracle/cones.py`` has the radiometry and is the tests' oracle):
+The direct delta is ``dr``'s (shadow maps, soft for a light with an angular
+radius). The indirect delta is gathered at every receiver by cones through
+volumes on the LPV grid (``oracle/cones.py`` has the radiometry and is the
+tests' oracle):
 
-* the real scene's extinction, voxelized from the real meshes once, and O's,
-  voxelized at set-up (``gpu/occlusion.py``'s coverage, as extinction);
-* the real scene's emission: the VPLs of mu's RSMs (built once, with the
-  lights; ``build_static``);
+* the real scene's extinction, voxelized from the real meshes once, and O's
+  cells, filled inside, read by coverage or extinction (``dvct_object_opacity``);
+* the real scene's emission: the VPLs of mu's RSMs, and an environment's surfels,
+  built once with the lights (``build_static``); or, with ``dvct_real_radiance
+  = "photo"``, the photo's radiance where the camera sees (``photo_radiance``);
 * the delta's emission: the RSM texels that differ between rho and mu, O's lit
   surface + and the real surface O shadows - (compacted and injected each
-  frame, as the DLPV does, but not propagated), O's own apart: its light
-  leaves O's surface outwards and O's cells must not block it.
+  frame, not propagated), O's own apart: its light leaves O's surface outwards
+  and O's cells must not block it.
 
-Each cone is marched once for rho (real + delta emission through real + O)
-and mu (real through real); real receivers get the difference, so the bounce
-O blocks between real surfaces, the bounce it removes and its own bounce are
-all there. O's receivers get rho's gather (with O's own cells left out of
-their cones) instead of the DLPV's LPV of mu. Not yet: environment (probe)
-light, soft lights, radiance from the photo, early-out of cones that meet
-neither O nor the delta.
+The cones read them packed (``cone_pack``: band-1 emission and extinction, with
+mip chains). Each cone is marched once for rho and mu together; real receivers
+get the difference, so the bounce O blocks between real surfaces, the bounce it
+removes and its own bounce are all there; O's receivers get rho's gather. An
+environment light's compact sources become shadow-mapped lights
+(``split_environment``); the rest is where the cones end, its bounce from
+surfels lit by the same cones. The gather runs at about one pixel per volume
+cell on screen (``gather_scale``) and is upsampled by depth and normal.
 """
 
 from __future__ import annotations
@@ -39,20 +42,21 @@ from ..gpu.passes.publish import PublishPass
 from ..gpu.passes.surfel_light import SurfelLightPass, sample_surfels
 from ..oracle.cones import OBJECT_CELL_OPTICAL_DEPTH, coverage, extinction
 from ..scene.environment import cone_half_angle_rad
+from . import photo_radiance
 from .base import read_rgb
 from .dr import DRRenderer
-from . import photo_radiance
 from .injection import RSMInjection
 from .registry import register
 
 
 @dataclass
 class ConeVolumes:
-    """What the cones read: extinction (1/m) of the real scene and of O, and the
-    emission (SH intensity per cell) of the real scene, of the delta on the
-    real surfaces and of O's own surface, each a 3D texture with its mip chain;
-    and the environment's radiance prefiltered to the cones' aperture (a 2D
-    world lat-long texture, black without an environment light)."""
+    """The cones' volumes: extinction (1/m) of the real scene and of O (3D
+    textures with mip chains), and the emission (SH intensity per cell) of the
+    real scene, of the delta on the real surfaces and of O's own surface; what
+    the cones read of them, packed with mip chains; and the environment's
+    radiance prefiltered to the cones' aperture (a 2D world lat-long texture,
+    black without an environment light)."""
 
     sigma_real: object
     sigma_object: object
