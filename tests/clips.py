@@ -128,6 +128,21 @@ def skip_without_desk_data() -> None:
             pytest.skip(f"{needed} is not beside the checkout (../shared)")
 
 
+def assert_same_video(path, reference_path, frames: int) -> None:
+    """Two MP4s decode to ``frames`` frames each, the same within H.264's error (mean
+    difference under 1 of 255 per frame). x264 gave other bytes for the same frames in
+    a few runs (the cause is not known), so the MP4 is compared decoded; the frames
+    themselves are compared byte for byte where the tests have them."""
+    import av
+
+    def decoded(p):
+        with av.open(str(p)) as container:
+            return [f.to_ndarray(format="rgb24").astype(np.int16) for f in container.decode(video=0)]
+    got, want = decoded(path), decoded(reference_path)
+    assert len(got) == len(want) == frames
+    assert max(np.abs(a - b).mean() for a, b in zip(got, want)) < 1.0
+
+
 def desk_clip(frames: int = 16, size: tuple[int, int] = (320, 240), noise: float = 2.0, seed: int = 0,
               covered: tuple[int, ...] = (), cut_off: tuple[int, ...] = ()) -> Clip:
     """The clip: ``frames`` frames of ``size`` (a camera with the desk camera's focal

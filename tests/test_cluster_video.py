@@ -11,6 +11,7 @@ import shutil
 
 import pytest
 
+from clips import assert_same_video
 from helpers import write_toml
 from test_cluster import cluster, needs_ray  # noqa: F401  (the module's local Ray instance)
 from test_footage import _scene_doc
@@ -43,18 +44,6 @@ def _poses(out) -> dict:
     for key in NOT_TIMING:
         assert record.pop(key)
     return record
-
-
-def assert_same_video(path, reference_path):
-    import av
-    import numpy as np
-
-    def frames(p):
-        with av.open(str(p)) as container:
-            return [f.to_ndarray(format="rgb24").astype(np.int16) for f in container.decode(video=0)]
-    got, want = frames(path), frames(reference_path)
-    assert len(got) == len(want) == FRAMES
-    assert max(np.abs(a - b).mean() for a, b in zip(got, want)) < 1.0
 
 
 def recording(folder: str):
@@ -109,7 +98,7 @@ def test_resume_renders_only_the_missing_frames(cluster, single, tmp_path, cli, 
     # (checked once by hashing each), but x264 gave other bytes for them in 3 of 5
     # resumed runs (never in a run that renders every frame; the cause is not known),
     # so it is compared decoded, within H.264's error.
-    assert_same_video(out / "video.mp4", want / "video.mp4")
+    assert_same_video(out / "video.mp4", want / "video.mp4", FRAMES)
     poses, full = _poses(out), _poses(want)
     assert poses.pop("frames_from_disk") == 6
     for frame, whole_frame in zip(poses.pop("per_frame"), full.pop("per_frame")):
