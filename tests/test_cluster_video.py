@@ -65,8 +65,9 @@ def test_a_ray_run_writes_the_bytes_of_a_single_process_run(cluster, single, tmp
     got, expected = _files(tmp_path / "out"), _files(want)
     assert sorted(got) == sorted(expected) and len(got) == FRAMES + 2
     for name in expected:
-        if name != "poses.json":
-            assert got[name] == expected[name], name  # every frame and video.mp4
+        if name not in ("poses.json", "video.mp4"):
+            assert got[name] == expected[name], name  # every frame
+    assert_same_video(tmp_path / "out" / "video.mp4", want / "video.mp4", FRAMES)  # clips.assert_same_video
     assert _poses(tmp_path / "out") == _poses(want)
     assert any(line.startswith(f"video: {FRAMES}/{FRAMES} frames") and "tasks 4/4" in line for line in run.err_lines)
 
