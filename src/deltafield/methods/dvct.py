@@ -197,35 +197,35 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         instead, and the modelled VPLs only where the camera does not see
         (:mod:`deltafield.methods.photo_radiance`)."""
         s = self.scene.settings
-        if s.dvct_real_radiance == "model":
+        if s.dvct_real_radiance == "photo":
+            self._inject_photo_radiance()
+        else:
             self.inject_real_scene()
             if self.surfel_light is not None:
                 self.inject_field_pass.run(rsm=self.surfel_light[1], grid=self.grid, settings=s, atlas=self.atlas)
-            self._publish(self.volumes.real)
-            self.pack_pass.run(volumes=self.volumes, packs=self.volumes.real_pack, part="real")
-            return
+        self._publish(self.volumes.real)
+        self.pack_pass.run(volumes=self.volumes, packs=self.volumes.real_pack, part="real")
+
+    def _inject_photo_radiance(self) -> None:
         with self._real_scene_gbuffer("photo_radiance") as gbuffer_mu:
             seen = photo_radiance.CameraView.of(self, gbuffer_mu)
         self.atlas.clear()
         with photo_radiance.photo_rsm(self, seen) as photo:
-            self.inject_field_pass.run(rsm=photo, grid=self.grid, settings=s, atlas=self.atlas)
-        unseen = self.rsm_pass.make_targets(s.rsm_resolution, "dvct.unseen")
-        try:
-            for light, view in zip(self.scene.lights, self.views):
-                self.rsm_pass.run(meshes=self.real, light=light, view=view, rsm=self.rsm_mu)
-                photo_radiance.copy_unseen(self.rsm_mu, seen, unseen)
-                self.inject_field_pass.run(rsm=unseen, grid=self.grid, settings=s, atlas=self.atlas)
-        finally:
-            unseen.release()
+            self.inject_field_pass.run(rsm=photo, grid=self.grid, settings=self.scene.settings, atlas=self.atlas)
+        for light, view in zip(self.scene.lights, self.views):
+            self.rsm_pass.run(meshes=self.real, light=light, view=view, rsm=self.rsm_mu)
+            self._inject_unseen(self.rsm_mu, seen)
         if self.surfel_light is not None:
-            surfels = self.rsm_pass.make_targets(self.surfel_light[1].resolution, "dvct.surfels.unseen")
-            try:
-                photo_radiance.copy_unseen(self.surfel_light[1], seen, surfels)
-                self.inject_field_pass.run(rsm=surfels, grid=self.grid, settings=s, atlas=self.atlas)
-            finally:
-                surfels.release()
-        self._publish(self.volumes.real)
-        self.pack_pass.run(volumes=self.volumes, packs=self.volumes.real_pack, part="real")
+            self._inject_unseen(self.surfel_light[1], seen)
+
+    def _inject_unseen(self, rsm, seen) -> None:
+        """``rsm``'s whole field into the atlas but the texels the camera sees."""
+        copy = self.rsm_pass.make_targets(rsm.resolution, "dvct.unseen")
+        try:
+            photo_radiance.copy_unseen(rsm, seen, copy)
+            self.inject_field_pass.run(rsm=copy, grid=self.grid, settings=self.scene.settings, atlas=self.atlas)
+        finally:
+            copy.release()
 
     def _publish(self, volumes: SHVolumes, triple=None) -> None:
         """An atlas triple (default its VPLs) into ``volumes``' textures (level 0 only:
