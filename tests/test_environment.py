@@ -174,12 +174,18 @@ def test_point_light_methods_get_the_median_cut(tmp_path, ctx):
         assert renderer.scene.lights == [] and renderer.scene.environment is not None
 
 
-def test_dvct_refuses_to_render_a_photo_of_an_environment_lit_scene(tmp_path, ctx):
+def test_dvct_renders_the_photo_of_an_environment_lit_scene_as_the_median_cut_lights_it(tmp_path, ctx):
     write_hdr(tmp_path / "sky.hdr", sky_with_sun())
-    scene = load_scene(_toml_scene(tmp_path))
+    scene = load_scene(_toml_scene(tmp_path)).with_settings(environment_lights=8)
     scene.render_background = True
-    with pytest.raises(InputError, match="render_real_scene"):
-        open_renderer(scene, ctx)
+    photos = {}
+    for method in ("dr", "dvct"):
+        with open_renderer(scene.with_settings(method=method), ctx) as renderer:
+            photos[method] = np.asarray(renderer.scene.background_rgb).copy()
+            lights = renderer.scene.lights
+        if method == "dvct":  # its frame keeps the sun as its one light, the photo had all eight
+            assert len(lights) == 1
+    assert photos["dvct"].max() > 0.1 and np.array_equal(photos["dvct"], photos["dr"])
 
 
 def test_dvct_under_a_sky_shades_o_and_darkens_the_table_under_it(tmp_path, ctx):

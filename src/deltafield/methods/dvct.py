@@ -117,7 +117,8 @@ def environment_texture(ctx, environment, cone_count: int):
 
 
 @register("dvct", settings=("vpl_offset_cells", "dvct_cones", "dvct_start_cells", "dvct_gather_scale",
-                            "dvct_object_opacity", "dvct_environment_sources", "dvct_real_radiance"),
+                            "dvct_object_opacity", "dvct_environment_sources", "dvct_real_radiance",
+                            "environment_lights"),
           help="delta voxel cone tracing: dr's shadows plus the indirect delta (O's bounce, the bounce it "
                "removes and the bounce it blocks) gathered by cones through the real scene's and the delta's "
                "volumes")
@@ -128,23 +129,35 @@ class DVCTRenderer(RSMInjection, DRRenderer):
     def split_environment(self, environment):
         """The environment's compact sources as shadow-mapped lights (their
         shadows and bounce as a point light's), the rest for the cones."""
+        self._whole_environment = environment  # for a photo rendered of the real scene (render_real_scene)
         s = self.scene.settings
         return environment.compact_sources(s.dvct_environment_sources, cone_half_angle_rad(s.dvct_cones))
 
     @classmethod
     def environment_light_count(cls, settings) -> int:
-        return settings.dvct_environment_sources
+        return settings.dvct_environment_sources  # a frame's; the photo's median cut is drawn once
+
+    def render_real_scene(self) -> np.ndarray:
+        """The photo where it is a render of the real scene; lit by an environment,
+        by its median cut into ``environment_lights`` lights, as the other methods
+        light it (the compact sources and the cones give the delta, not the
+        environment's whole direct light)."""
+        if self.scene.environment is None:
+            return super().render_real_scene()
+        kept = self.scene.lights, self.views
+        self.scene.lights = list(kept[0][:self._point_light_count]) + self._whole_environment.point_lights(
+            self.scene.settings.environment_lights)
+        self.views = self._views()
+        try:
+            return super().render_real_scene()
+        finally:
+            self.scene.lights, self.views = kept
 
     def set_up_method(self) -> None:
         ctx, s, grid = self.ctx, self.scene.settings, self.grid
         if s.dvct_real_radiance == "photo" and self.scene.render_background:
             raise InputError(f"{self.scene.source}: settings.dvct_real_radiance: \"photo\" needs a photo "
                              "(background.image); this scene's background is a render of its real scene")
-        if self.scene.environment is not None and self.scene.render_background:
-            # Its photo would miss the environment's direct light (the cones give dvct only the delta).
-            raise InputError(f"{self.scene.source}: background.render_real_scene: dvct cannot yet render the "
-                             "photo of a scene lit by an environment light; give a background image, or use a "
-                             "method that median-cuts it into point lights")
         self.set_up_injection("dvct")
         self.publish_pass = PublishPass.shared(ctx)
         self.downsample_pass = DownsamplePass.shared(ctx)

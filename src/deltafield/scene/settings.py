@@ -93,7 +93,8 @@ class Settings:
         "measures the error it costs)", unit="pixels")
     environment_lights: int = setting(
         16, "the methods that need point lights (all but `dvct`) get the environment light median-cut into this "
-        "many directional lights, each with its own shadow maps", ge=1, le=4096)
+        "many directional lights, each with its own shadow maps; `dvct` lights the photo it renders of a real scene "
+        "(`render_real_scene`) so", ge=1, le=4096)
     dvct_environment_sources: int = setting(
         4, "`dvct` takes up to this many compact bright sources (lamps, windows, the sun: patches of the environment "
         "brighter than 4x the cone-averaged radiance about them) out of an environment light as shadow-mapped "
