@@ -147,10 +147,11 @@ class Renderer:
         self.static_ms = self._rebuild_static()
         check_gl_error(ctx, f"{self.method} set-up")
 
-    def _views(self) -> list:
+    def _views(self, lights=None) -> list:
+        """The LightViews of the scene's lights (or of ``lights``)."""
         res = self.scene.settings.rsm_resolution
         return [light_view(light, self.grid.origin_world, self.grid.max_world, self.scene_lo, self.scene_hi, res)
-                for light in self.scene.lights]
+                for light in (self.scene.lights if lights is None else lights)]
 
     def _prepare_photo(self) -> dict | None:
         """Render the photo where it is a render of the real scene; register the
@@ -257,18 +258,20 @@ class Renderer:
             self.shade_pass.run(gbuffer=gbuffer, light=light, view=view, shadow_map=self.rsm_mu.depth,
                                 irradiance=self.direct_mu_fbo, clear=clear)
 
-    def direct_light(self, gbuffer, rho_target=None, mu_target=None) -> None:
-        """Per light, the RSMs and the shadow-mapped direct irradiance of
-        ``gbuffer``'s pixels: with rho's maps into ``rho_target``, with mu's into
-        ``mu_target`` (framebuffers; None: not wanted)."""
-        for index, (light, view) in enumerate(zip(self.scene.lights, self.views)):
+    def direct_light(self, gbuffer, rho_target=None, mu_target=None, lights=None) -> None:
+        """Per light (the scene's, or ``lights``), the RSMs and the shadow-mapped
+        direct irradiance of ``gbuffer``'s pixels: with rho's maps into
+        ``rho_target``, with mu's into ``mu_target`` (framebuffers; None: not wanted)."""
+        views = self.views if lights is None or lights is self.scene.lights else self._views(lights)
+        lights = self.scene.lights if lights is None else lights
+        for index, (light, view) in enumerate(zip(lights, views)):
             for meshes, rsm, target in ((self.real + self.synthetic, self.rsm_rho, rho_target),
                                         (self.real, self.rsm_mu, mu_target)):
                 if target is not None:
                     self.rsm_pass.run(meshes=meshes, light=light, view=view, rsm=rsm)
                     self.shade_pass.run(gbuffer=gbuffer, light=light, view=view, shadow_map=rsm.depth,
                                         irradiance=target, clear=index == 0)
-        if not self.scene.lights:
+        if not lights:
             self._clear_direct(*(t for t in (rho_target, mu_target) if t is not None))
 
     @staticmethod
@@ -320,9 +323,14 @@ class Renderer:
         """(H, W, 3) the real scene alone, lit directly (mu's shadow maps), in the
         photo's grid: a synthetic photo (the demo's) and the registration's model."""
         with self._real_scene_gbuffer("mu") as gbuffer_mu:
-            self.direct_light(gbuffer_mu, mu_target=self.direct_fbo)  # the target the "render" panel reads
+            # the target the "render" panel reads
+            self.direct_light(gbuffer_mu, mu_target=self.direct_fbo, lights=self.photo_lights())
             self.composite("render", gbuffer_mu)
         return read_rgb(self.out_tex)
+
+    def photo_lights(self) -> list:
+        """The lights a photo rendered of the real scene is lit by: the scene's."""
+        return self.scene.lights
 
     @in_context
     def real_surfaces(self) -> tuple[np.ndarray, np.ndarray]:

@@ -137,21 +137,15 @@ class DVCTRenderer(RSMInjection, DRRenderer):
     def environment_light_count(cls, settings) -> int:
         return settings.dvct_environment_sources  # a frame's; the photo's median cut is drawn once
 
-    def render_real_scene(self) -> np.ndarray:
-        """The photo where it is a render of the real scene; lit by an environment,
-        by its median cut into ``environment_lights`` lights, as the other methods
-        light it (the compact sources and the cones give the delta, not the
+    def photo_lights(self) -> list:
+        """Lit by an environment, a photo rendered of the real scene takes its
+        median cut into ``environment_lights`` lights, as the other methods light
+        it (the compact sources and the cones give the delta, not the
         environment's whole direct light)."""
         if self.scene.environment is None:
-            return super().render_real_scene()
-        kept = self.scene.lights, self.views
-        self.scene.lights = list(kept[0][:self._point_light_count]) + self._whole_environment.point_lights(
+            return self.scene.lights
+        return list(self.scene.lights[:self._point_light_count]) + self._whole_environment.point_lights(
             self.scene.settings.environment_lights)
-        self.views = self._views()
-        try:
-            return super().render_real_scene()
-        finally:
-            self.scene.lights, self.views = kept
 
     def set_up_method(self) -> None:
         ctx, s, grid = self.ctx, self.scene.settings, self.grid

@@ -33,7 +33,8 @@ class CameraView:
     pos_id: np.ndarray  # (H, W, 4) world position, object id (0: nothing; real ids 1..n)
     normal: np.ndarray  # (H, W, 3) facing the camera
     photo_rgb: np.ndarray  # (H, W, 3) linear radiance in the render's pinhole grid
-    footprint_m: np.ndarray  # (H, W) a pixel's size on its surface
+    depth_m: np.ndarray  # (H, W) camera-space depth
+    cos_view: np.ndarray  # (H, W) cosine between the normal and the way to the camera, at least MIN_COS_VIEW
     world_to_camera: np.ndarray
     K: np.ndarray
     real_ids: int
@@ -53,10 +54,14 @@ class CameraView:
                                                        (camera.width, camera.height), cv2.CV_32FC1)
             photo = cv2.remap(photo, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         depth, cos_view = _depth_and_cos(pos_id[..., :3], normal, camera.world_to_camera)
-        f = float(np.sqrt(camera.K[0, 0] * camera.K[1, 1]))
-        return CameraView(pos_id, normal, np.maximum(photo.astype(np.float64), 0.0),
-                          depth / (f * np.maximum(cos_view, MIN_COS_VIEW)), np.asarray(camera.world_to_camera),
+        return CameraView(pos_id, normal, np.maximum(photo.astype(np.float64), 0.0), depth,
+                          np.maximum(cos_view, MIN_COS_VIEW), np.asarray(camera.world_to_camera),
                           np.asarray(camera.K), len(renderer.real), float(renderer.grid.cell_size_m))
+
+    @property
+    def footprint_m(self) -> np.ndarray:
+        """(H, W) a pixel's size on its surface."""
+        return self.depth_m / (np.sqrt(self.K[0, 0] * self.K[1, 1]) * self.cos_view)
 
     @property
     def real(self) -> np.ndarray:
@@ -97,8 +102,7 @@ def photo_rsm(renderer, view: CameraView):
     h, w = view.real.shape
     side = max(w, h)
     real = view.real.ravel()
-    depth, cos_view = _depth_and_cos(view.pos_id[..., :3], view.normal, view.world_to_camera)
-    area = depth ** 2 / (view.K[0, 0] * view.K[1, 1] * np.maximum(cos_view, MIN_COS_VIEW))
+    area = view.depth_m ** 2 / (view.K[0, 0] * view.K[1, 1] * view.cos_view)
     flux = np.pi * view.photo_rgb * area[..., None]
     layers = {name: np.zeros((side * side, 4), np.float32) for name in ("pos_id", "normal", "flux", "flux_in")}
     layers["pos_id"][: h * w][real] = view.pos_id.reshape(-1, 4)[real]

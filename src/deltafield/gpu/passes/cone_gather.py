@@ -97,27 +97,23 @@ class ConeGatherPass(RenderPass):
         targets.alone.clear(0.0, 0.0, 0.0, 0.0)
         samplers = {"u_pos_id": gbuffer.pos_id, "u_normal": gbuffer.normal}
         samplers.update(cone_samplers(volumes))
+
+        def prepare(program, textures):
+            bind_textures(program, textures)
+            self.cone_uniforms(program, grid, cone_count, start_cells)
+            program["u_first_object_id"].value = float(first_object_id)
+            program["u_scale"].value = targets.scale
+            program["u_gbuffer_size"].value = gbuffer.size
+
         if targets.scale == 1:
-            bind_textures(prog, samplers)
-            self.cone_uniforms(prog, grid, cone_count, start_cells)
-            prog["u_first_object_id"].value = float(first_object_id)
-            prog["u_scale"].value = 1
-            prog["u_gbuffer_size"].value = gbuffer.size
+            prepare(prog, samplers)
             self._draw(targets.into_direct, gbuffer.size, vao, blend=True)
             return
-        bind_textures(low, samplers)
-        self.cone_uniforms(low, grid, cone_count, start_cells)
-        low["u_first_object_id"].value = float(first_object_id)
-        low["u_scale"].value = targets.scale
-        low["u_gbuffer_size"].value = gbuffer.size
+        prepare(low, samplers)
         targets.low.bind_to_image(0, read=False, write=True)
         low.run(-(-targets.low.size[0] // 8), -(-targets.low.size[1] // 8))
         self.ctx.memory_barrier()
-        up["u_first_object_id"].value = float(first_object_id)
-        bind_textures(up, dict(samplers, u_gather=targets.low))
-        self.cone_uniforms(up, grid, cone_count, start_cells)
-        up["u_scale"].value = targets.scale
-        up["u_gbuffer_size"].value = gbuffer.size
+        prepare(up, dict(samplers, u_gather=targets.low))
         self._draw(targets.into_direct, gbuffer.size, up_vao, blend=True)
 
     @staticmethod

@@ -24,13 +24,13 @@ class ShadePass(RenderPass):
     options = {"clear": "clear the target first (the first light)"}
 
     def __init__(self, ctx):
+        import moderngl
+
         super().__init__(ctx)
         # The hard test, and the soft one for a light with an angular radius (its own variant).
         self.programs = {soft: programs.program(ctx, "shade", ("vert", "frag"), {"SOFT_SHADOWS": int(soft)},
                                                 vertex="fullscreen") for soft in (False, True)}
         self.vaos = {soft: ctx.vertex_array(prog, []) for soft, prog in self.programs.items()}
-        import moderngl
-
         # The shadow map read as depth, not compared (a soft light's blocker search).
         self.raw_depth = ctx.sampler(filter=(moderngl.NEAREST, moderngl.NEAREST), repeat_x=False, repeat_y=False,
                                      compare_func="")
