@@ -271,6 +271,26 @@ def test_reduced_resolution_gather_stays_close(ctx):
     assert err < 0.15, f"upsampled delta off by {err:.3f} of the full-resolution one"
 
 
+def test_pixels_the_upsampling_cannot_fill_get_their_own_cones(ctx):
+    """The listed pixels (an edge, a thin part of O) get what the full-resolution
+    gather gives them, in the gather and in the direct irradiance it is added to."""
+    reads = {}
+    for scale in (1, 4):
+        with open_renderer(_tiny(dvct_gather_scale=scale), ctx) as renderer:
+            renderer.render_frame()
+            reads[scale] = {name: renderer.read(name) for name in ("cone_gather", "direct_irradiance")}
+            if scale == 4:
+                unfilled = renderer.gather_targets.unfilled_pixels()
+    assert len(unfilled) > 0
+    assert len(np.unique(unfilled, axis=0)) == len(unfilled)  # each once
+    x, y = unfilled.T
+    full, low = reads[1]["cone_gather"][y, x], reads[4]["cone_gather"][y, x]
+    assert np.abs(full).max() > 0
+    np.testing.assert_allclose(low, full, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(reads[4]["direct_irradiance"][y, x], reads[1]["direct_irradiance"][y, x],
+                               rtol=1e-4, atol=1e-6)
+
+
 @pytest.mark.parametrize("option,value", [("--dvct-cones", "7"), ("--dvct-start-cells", "0.1"),
                                           ("--dvct-gather-scale", "3")])
 def test_bad_dvct_settings_are_one_line_errors(tmp_path, capsys, option, value):

@@ -6,7 +6,9 @@ composite's shadow-mapped delta carries it, and alone into its own target.
 At a reduced resolution (``scale`` > 1: one gather pixel per scale x scale
 G-buffer pixels) the cones run on the low-resolution grid and
 ``cone_upsample.frag.glsl`` brings the result to every pixel, weighting the
-neighbours by how alike their surfaces are."""
+neighbours by how alike their surfaces are; the pixels without an alike
+neighbour it lists, and ``cone_unfilled.comp.glsl`` traces them, as many work
+groups as the list needs (an indirect dispatch)."""
 
 from __future__ import annotations
 
@@ -20,6 +22,9 @@ from .. import programs
 from .base import RenderPass, bind_textures, colour_target
 
 MAX_CONES = 64  # as common/cones.glsl
+# The unfilled list's header as the upsampling starts: the indirect dispatch's
+# size (0 x 1 x 1 work groups, counted up as pixels are listed) and the count.
+UNFILLED_HEADER = np.array([0, 1, 1, 0], dtype=np.uint32)
 
 
 @dataclass
@@ -29,10 +34,20 @@ class GatherTargets:
     alone: object  # fbo of the gather alone
     low: object | None  # reduced-resolution texture (scale > 1)
     low_fbo: object | None
+    unfilled: object | None  # the upsampling's unfilled pixels (scale > 1): dispatch size, count, list
+    direct: object  # the direct-irradiance texture the gather is added to
     scale: int
 
+    def unfilled_pixels(self) -> np.ndarray:
+        """The last gather's pixels the upsampling left to their own cones, (x, y) rows sorted."""
+        if self.unfilled is None:
+            return np.zeros((0, 2), dtype=np.int64)
+        count = int(np.frombuffer(self.unfilled.read(size=16), np.uint32)[3])
+        packed = np.frombuffer(self.unfilled.read(size=4 * count, offset=16), np.uint32).astype(np.int64)
+        return np.sort(np.stack([packed & 0xFFFF, packed >> 16], axis=1).view("i8,i8"), axis=0).view(np.int64)
+
     def release(self) -> None:
-        for obj in (self.into_direct, self.alone, self.gather, self.low_fbo, self.low):
+        for obj in (self.into_direct, self.alone, self.gather, self.low_fbo, self.low, self.unfilled):
             if obj is not None:
                 obj.release()
 
@@ -72,49 +87,70 @@ class ConeGatherPass(RenderPass):
 
     def _programs(self, object_opacity: str) -> tuple:
         """(gather program, its vao, upsample program, its vao, reduced-resolution
-        gather compute program) reading O's cells as ``object_opacity``
-        ("extinction" | "coverage"), compiled once each."""
+        gather compute program, unfilled pixels' compute program) reading O's
+        cells as ``object_opacity`` ("extinction" | "coverage"), compiled once each."""
         if object_opacity not in self._variants:
             defines = {"OBJECT_COVERAGE": int(object_opacity == "coverage")}
             gather = programs.program(self.ctx, "cone_gather", ("vert", "frag"), defines, vertex="fullscreen")
             upsample = programs.program(self.ctx, "cone_upsample", ("vert", "frag"), defines, vertex="fullscreen")
             low = programs.program(self.ctx, "cone_gather", ("comp",), defines)
+            unfilled = programs.program(self.ctx, "cone_unfilled", ("comp",), defines)
             self._variants[object_opacity] = (gather, self.ctx.vertex_array(gather, []), upsample,
-                                              self.ctx.vertex_array(upsample, []), low)
+                                              self.ctx.vertex_array(upsample, []), low, unfilled)
         return self._variants[object_opacity]
 
     def make_targets(self, size, direct_tex, scale: int) -> GatherTargets:
         tex, alone = colour_target(self.ctx, size, "cone_gather")
-        low = low_fbo = None
+        low = low_fbo = unfilled = None
         if scale > 1:
             low, low_fbo = colour_target(self.ctx, tuple(-(-n // scale) for n in size), "cone_gather.low")
+            # Room for every pixel: how many are unfilled depends on the scene.
+            unfilled = self.ctx.buffer(reserve=4 * (UNFILLED_HEADER.size + size[0] * size[1]))
+            unfilled.label = "cone_gather.unfilled"
         return GatherTargets(tex, self.ctx.framebuffer(color_attachments=[direct_tex, tex]), alone, low, low_fbo,
-                             scale)
+                             unfilled, direct_tex, scale)
 
     def run(self, *, gbuffer, grid, volumes, targets: GatherTargets, cone_count: int, start_cells: float,
             object_opacity: str, first_object_id: int) -> None:
-        prog, vao, up, up_vao, low = self._programs(object_opacity)
+        prog, vao, up, up_vao, low, unfilled = self._programs(object_opacity)
         targets.alone.clear(0.0, 0.0, 0.0, 0.0)
-        samplers = {"u_pos_id": gbuffer.pos_id, "u_normal": gbuffer.normal}
-        samplers.update(cone_samplers(volumes))
+        geometry = {"u_pos_id": gbuffer.pos_id, "u_normal": gbuffer.normal}
+        samplers = geometry | cone_samplers(volumes)
 
-        def prepare(program, textures):
+        def prepare(program, textures, traces: bool = True):
             bind_textures(program, textures)
-            self.cone_uniforms(program, grid, cone_count, start_cells)
+            if traces:
+                self.cone_uniforms(program, grid, cone_count, start_cells)
             program["u_first_object_id"].value = float(first_object_id)
+
+        def on_grid(program):
             program["u_scale"].value = targets.scale
             program["u_gbuffer_size"].value = gbuffer.size
 
         if targets.scale == 1:
             prepare(prog, samplers)
+            on_grid(prog)
             self._draw(targets.into_direct, gbuffer.size, vao, blend=True)
             return
         prepare(low, samplers)
+        on_grid(low)
         targets.low.bind_to_image(0, read=False, write=True)
         low.run(-(-targets.low.size[0] // 8), -(-targets.low.size[1] // 8))
         self.ctx.memory_barrier()
-        prepare(up, dict(samplers, u_gather=targets.low))
+        prepare(up, geometry | {"u_gather": targets.low}, traces=False)
+        on_grid(up)
+        grid.set_uniforms(up)
+        up["u_start_cells"].value = float(start_cells)
+        targets.unfilled.write(UNFILLED_HEADER.tobytes())
+        targets.unfilled.bind_to_storage_buffer(0)
         self._draw(targets.into_direct, gbuffer.size, up_vao, blend=True)
+        self.ctx.memory_barrier()
+        prepare(unfilled, samplers)
+        targets.direct.bind_to_image(0, read=True, write=True)
+        targets.gather.bind_to_image(1, read=False, write=True)
+        targets.unfilled.bind_to_storage_buffer(0)
+        unfilled.run_indirect(targets.unfilled)
+        self.ctx.memory_barrier()
 
     @staticmethod
     def cone_uniforms(prog, grid, cone_count: int, start_cells: float) -> None:

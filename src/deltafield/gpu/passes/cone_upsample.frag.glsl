@@ -3,14 +3,21 @@
 // surfaces are (same kind, real or O; normals within a few tens of degrees;
 // on the pixel's own plane within half a cell), so the gather does not bleed
 // across edges. A pixel with no alike neighbour (a thin part of O, an edge)
-// traces its own cones.
-#include "common/cones.glsl"
+// is listed for cone_unfilled.comp.glsl, which traces its own cones.
+#include "common/volume.glsl"
 #include "common/gather_grid.glsl"
 
 uniform sampler2D u_pos_id;
 uniform sampler2D u_normal;
 uniform sampler2D u_gather;         // reduced resolution
 uniform float u_first_object_id;    // ids from here on are O's (its pixels take E_rho, the others the delta)
+uniform float u_start_cells;        // where cones start, in cells (common/cones.glsl)
+// The pixels left unfilled, for cone_unfilled.comp.glsl; the first three words
+// are its dispatch's size (groups of 64), so they count the groups as they fill.
+layout(std430, binding = 0) buffer Unfilled {
+    uint groups_x, groups_y, groups_z, count;
+    uint pixels[];    // x | y << 16
+};
 
 layout(location = 0) out vec4 out_irradiance;
 layout(location = 1) out vec4 out_gather;
@@ -47,7 +54,14 @@ void main() {
             weight += w;
         }
     }
-    vec3 e = weight > 0.0 ? sum / weight : cone_delta_irradiance(pos_id.xyz, n, object_px);
+    vec3 e = vec3(0.0);
+    if (weight > 0.0) {
+        e = sum / weight;
+    } else {
+        uint i = atomicAdd(count, 1u);
+        if (i % 64u == 0u) atomicAdd(groups_x, 1u);
+        pixels[i] = uint(st.x) | (uint(st.y) << 16);
+    }
     out_irradiance = vec4(e, 0.0);
     out_gather = vec4(e, 0.0);
 }
