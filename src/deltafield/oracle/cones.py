@@ -19,9 +19,15 @@ clamped to the level's edge):
   radiance (a cell of intensity I seen across its footprint D^2 gives I / D^2).
 
 A cone from x along d with solid angle Omega has the footprint D(t) = t
-sqrt(Omega) at distance t (D^2 = Omega t^2: its cross-section), is sampled at
-the mip level whose cells are D wide (lod = log2(D / s), at least 0), and
-advances by one footprint, D, each step (at least one cell). Along it
+sqrt(Omega) at distance t (D^2 = Omega t^2: its cross-section). It is sampled
+at the whole mip level nearest D (:func:`cone_level`: lod = round(log2(D / s)),
+at least 0) and advances by that level's cell, s 2^lod, each step, so a step
+is as long as the cells it reads are wide: a thin wall's optical depth and a
+cell's emission count once at every level. (Between levels, lod = log2(D / s)
+and steps of D, the errors were 0.189 / 0.339 / 0.237 / 0.300 on the demo and
+the three examples against 0.198 / 0.300 / 0.232 / 0.278 so, and the gather
+took 80 ms against 55 at 640 x 480 on llvmpipe, which then samples one level
+instead of two; docs/radiometry.md.) Along it
 
     L += T_O * I(c(p), -d) / s^3 * dt,   T_real *= exp(-sigma_real(p) dt),
     T_O *= 1 - coverage_O(p)  (or exp(-sigma_O(p) dt), dvct_object_opacity),
@@ -131,6 +137,12 @@ def mip_chain(volume: np.ndarray) -> list[np.ndarray]:
     return levels
 
 
+def cone_level(footprint_m: float, cell_size_m: float) -> float:
+    """The whole mip level a cone of this footprint reads: the nearest to
+    log2(footprint / cell), at least 0 (halves round up, as floor(x + 0.5))."""
+    return float(np.floor(np.log2(max(footprint_m, cell_size_m) / cell_size_m) + 0.5))
+
+
 def sample(levels: list[np.ndarray], cell_coord: np.ndarray, lod: float) -> np.ndarray:
     """GL's textureLod with trilinear filtering, clamp to edge and linear
     mip interpolation; ``cell_coord`` in level-0 cells (x, y, z)."""
@@ -190,9 +202,8 @@ def trace_pair(origin_world, direction, omega: float, volumes: dict, origin_grid
         cell = (p - origin_grid) / s
         if np.any(cell < 0.0) or np.any(cell >= n):
             break
-        footprint = max(t * sqrt_omega, s)
-        lod = np.log2(footprint / s)
-        dt = footprint
+        lod = cone_level(t * sqrt_omega, s)
+        dt = s * 2.0 ** lod
         real = sample(volumes["emission_real"], cell, lod)  # (3, 4)
         delta = sample(volumes["emission_delta"], cell, lod)
         own = sample(volumes["emission_object"], cell, lod)

@@ -74,9 +74,10 @@ void cone_trace_pair(vec3 x, vec3 n, bool object_receiver, out vec3 e_rho, out v
         while (t_real >= T_MIN) {
             vec3 cell = volume_cell_coord(x + t * d);
             if (any(lessThan(cell, vec3(0.0))) || any(greaterThanEqual(cell, vec3(n_cells)))) break;
-            float footprint = max(t * sqrt_omega, s);
-            float lod = log2(footprint / s);
-            float dt = footprint;
+            // The whole mip level nearest the footprint, and a step of its cell
+            // (oracle/cones.py: cone_level).
+            float lod = floor(log2(max(t * sqrt_omega, s) / s) + 0.5);
+            float dt = s * exp2(lod);
             vec3 uvw = cell / n_cells;
             vec4 r0 = textureLod(u_real_pack0, uvw, lod);
             float sigma_real = r0.w;

@@ -17,7 +17,8 @@ DELTA_PACKS = 5
 
 
 def make_packs(ctx, resolution: int, count: int, label: str) -> list:
-    return [mip_texture(ctx, resolution, 4, f"{label}.{i}") for i in range(count)]
+    # The cones read whole levels (common/cones.glsl).
+    return [mip_texture(ctx, resolution, 4, f"{label}.{i}", whole_levels=True) for i in range(count)]
 
 
 class ConePackPass(RenderPass):

@@ -31,14 +31,19 @@ class DownsamplePass(RenderPass):
             level += 1
 
 
-def mip_texture(ctx, resolution: int, components: int, label: str, data: bytes | None = None):
+def mip_texture(ctx, resolution: int, components: int, label: str, data: bytes | None = None,
+                whole_levels: bool = False):
     """A float 3D texture of ``resolution^3`` cells with its whole mip chain
-    allocated, sampled trilinearly between levels, clamped at the edges."""
+    allocated, clamped at the edges, sampled trilinearly within a level and
+    linearly between levels, or (``whole_levels``, for readers of whole levels
+    only) from the nearest level: the same values at a whole lod, and llvmpipe
+    then reads one level instead of two."""
     import moderngl
 
     tex = ctx.texture3d((resolution,) * 3, components, data, dtype="f4")
     tex.build_mipmaps()  # allocates the chain; DownsamplePass fills it
-    tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+    tex.filter = (moderngl.LINEAR_MIPMAP_NEAREST if whole_levels else moderngl.LINEAR_MIPMAP_LINEAR,
+                  moderngl.LINEAR)
     tex.repeat_x = tex.repeat_y = tex.repeat_z = False
     tex.label = label
     return tex
