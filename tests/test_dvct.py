@@ -153,9 +153,28 @@ def _gpu_volumes(ctx, vol, environment=None):
                           emission["emission_delta"], emission["emission_object"], _environment_texture(ctx, sky))
     volumes.real_pack = make_packs(ctx, n, REAL_PACKS, "real_pack")
     volumes.delta_pack = make_packs(ctx, n, DELTA_PACKS, "delta_pack")
+    atlas = _atlas(ctx, vol["emission_object"][0], vol["emission_delta"][0])
     for part, packs in (("real", volumes.real_pack), ("delta", volumes.delta_pack)):
-        ConePackPass(ctx).run(volumes=volumes, packs=packs, part=part)
+        ConePackPass(ctx).run(volumes=volumes, packs=packs, part=part, atlas=atlas)
+    atlas.release()
     return volumes
+
+
+def _atlas(ctx, everything, indirect):
+    """An injection atlas holding two SH fields ((z, y, x, rgb, 4) each) in its two triples."""
+    from deltafield.gpu.lpv import Atlas
+
+    n = everything.shape[0]
+    atlas = Atlas.make(ctx, n, "test.atlas")
+    (tiles_x, _), (w, h) = atlas.tiles, atlas.size
+    for field, textures in ((everything, atlas.everything), (indirect, atlas.indirect)):
+        for ch, tex in enumerate(textures):
+            image = np.zeros((h, w, 4), np.float32)
+            for z in range(n):
+                x0, y0 = (z % tiles_x) * n, (z // tiles_x) * n
+                image[y0:y0 + n, x0:x0 + n] = field[z, :, :, ch]
+            tex.write(image.tobytes())
+    return atlas
 
 
 @pytest.mark.parametrize("object_opacity", ["extinction", "coverage"])

@@ -304,7 +304,7 @@ def test_no_shadow_acne_on_the_lit_side_of_the_sphere(ctx, elevation_deg):
 # -- the renderer between frames ---------------------------------------------------------
 
 
-@pytest.mark.parametrize("method", ["dlpv", "dir"])
+@pytest.mark.parametrize("method", ["dlpv", "dir", "dvct"])
 def test_moving_the_object_renders_as_a_fresh_renderer_does(ctx, method):
     """set_synthetic (O moved) then a frame equals a new renderer of the moved scene,
     bit for bit; the caller's scene is not changed."""
@@ -320,6 +320,8 @@ def test_moving_the_object_renders_as_a_fresh_renderer_does(ctx, method):
     expected = fresh_images(dataclasses.replace(scene, synthetic=moved), ctx)
     assert np.array_equal(after.composite, expected.composite)
     assert np.array_equal(after.mask, expected.mask)
+    assert np.array_equal(after.volume_dc, expected.volume_dc)
+    assert after.volume_dc.any() == (method != "dir")  # dir has no volume
     assert not np.array_equal(after.composite, before)
     assert scene.synthetic[0] is not moved[0] and np.array_equal(
         scene.synthetic[0].object_to_world, demo(80, 60, TINY, method=method).synthetic[0].object_to_world)

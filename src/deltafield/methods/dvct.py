@@ -176,8 +176,11 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         self.pack_pass = ConePackPass.shared(ctx)
         self.volumes.real_pack = make_packs(ctx, n, REAL_PACKS, "dvct.real_pack")
         self.volumes.delta_pack = make_packs(ctx, n, DELTA_PACKS, "dvct.delta_pack")
+        self.atlas.clear()
+        self._emission_published = True  # the delta and O's volumes: empty, as the atlas
         for part, packs in (("real", self.volumes.real_pack), ("delta", self.volumes.delta_pack)):
-            self.pack_pass.run(volumes=self.volumes, packs=packs, part=part)  # the extinction; no emission yet
+            # the extinction; no emission yet
+            self.pack_pass.run(volumes=self.volumes, packs=packs, part=part, atlas=self.atlas)
         self.gather_targets = self.gather_pass.make_targets(self.gbuffer.size, self.direct_tex,
                                                             gather_scale(self.scene, grid))
         self.surfel_light = None if self.scene.environment is None else self._light_surfels()
@@ -248,10 +251,9 @@ class DVCTRenderer(RSMInjection, DRRenderer):
     def end_lights(self, stage) -> None:
         if self.surfel_light is not None:
             self.inject_light(stage, *self.surfel_light)  # the environment's bounce, as one more light's
-        with stage("propagate"):  # the volumes' work: no propagation, their mip chains
-            self._publish(self.volumes.delta)  # the atlas's second triple: every VPL but O's
-            self._publish(self.volumes.object, self.atlas.everything)  # its first: O's own VPLs
-            self.pack_pass.run(volumes=self.volumes, packs=self.volumes.delta_pack, part="delta")
+        with stage("propagate"):  # the volumes' work: no propagation, the packs and their mip chains
+            self.pack_pass.run(volumes=self.volumes, packs=self.volumes.delta_pack, part="delta", atlas=self.atlas)
+        self._emission_published = False
         with stage("composite"):
             self.gather(self.gbuffer)
 
@@ -265,14 +267,24 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         super().relight_real_scene(gbuffer_mu)
         self.gather(gbuffer_mu)
 
+    def _published_emission(self) -> ConeVolumes:
+        """The volumes with the last frame's delta and O's own emission published
+        (the cones read the packs, made from the atlas; these are for reading)."""
+        if not self._emission_published:
+            self._publish(self.volumes.delta)  # the atlas's second triple: every VPL but O's
+            self._publish(self.volumes.object, self.atlas.everything)  # its first: O's own VPLs
+            self._emission_published = True
+        return self.volumes
+
     def volume_dc(self) -> np.ndarray:
-        return (self.volumes.delta.read_published(0) + self.volumes.object.read_published(0))[..., 0]
+        volumes = self._published_emission()
+        return (volumes.delta.read_published(0) + volumes.object.read_published(0))[..., 0]
 
     def readable(self) -> dict:
         return super().readable() | {
             "cone_gather": lambda: read_rgb(self.gather_targets.gather),
-            "delta_emission_volume": lambda: self.volumes.delta.read_published(0),
-            "object_emission_volume": lambda: self.volumes.object.read_published(0),
+            "delta_emission_volume": lambda: self._published_emission().delta.read_published(0),
+            "object_emission_volume": lambda: self._published_emission().object.read_published(0),
             "real_emission_volume": lambda: self.volumes.real.read_published(0),
         }
 

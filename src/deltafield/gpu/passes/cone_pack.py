@@ -3,8 +3,10 @@ textures instead of 11 (the gather is bound by its texture lookups: leaving
 out 3 of 11 made it 27 % faster on llvmpipe). The real scene's band-1 emission
 with its extinction in 3 rgba textures, the delta's and O's own band-1 emission
 with O's opacity in 5 (``cone_pack.comp.glsl`` has the layout), each with its
-mip chain. Made from the published volumes: the real part when the real scene's
-emission is built, the delta part every frame."""
+mip chain. The real part is made from the published real volume when the real
+scene's emission is built; the delta part every frame straight from the
+injection atlas (a resolve and a publish of its two volumes cost about 10 ms a
+frame at 640x480 on llvmpipe)."""
 
 from __future__ import annotations
 
@@ -23,7 +25,9 @@ def make_packs(ctx, resolution: int, count: int, label: str) -> list:
 
 class ConePackPass(RenderPass):
     name = "cone_pack"
-    reads = {"volumes": "ConeVolumes: the published emission volumes and the extinction (level 0)"}
+    reads = {"volumes": "ConeVolumes: the published real emission volume and the extinction (level 0)",
+             "atlas": "the injection Atlas: the delta's VPLs but O's (indirect), O's own (everything); "
+                      "for the delta part"}
     writes = {"packs": "the ConeVolumes' packs of ``part``, level 0 and their mip chains"}
     options = {"part": "\"real\" (3 packs) or \"delta\" (5 packs)"}
 
@@ -33,15 +37,16 @@ class ConePackPass(RenderPass):
                          for part in ("real", "delta")}
         self.downsample = DownsamplePass.shared(ctx)
 
-    def run(self, *, volumes, packs: list, part: str) -> None:
+    def run(self, *, volumes, packs: list, part: str, atlas=None) -> None:
         prog = self.programs[part]
         if part == "real":
             samplers = {f"u_real_{ch}": tex for ch, tex in zip("rgb", volumes.real.textures[0])}
             samplers["u_sigma_real"] = volumes.sigma_real
         else:
-            samplers = {f"u_delta_{ch}": tex for ch, tex in zip("rgb", volumes.delta.textures[0])}
-            samplers.update({f"u_object_{ch}": tex for ch, tex in zip("rgb", volumes.object.textures[0])})
+            samplers = {f"u_delta_{ch}": tex for ch, tex in zip("rgb", atlas.indirect)}
+            samplers.update({f"u_object_{ch}": tex for ch, tex in zip("rgb", atlas.everything)})
             samplers["u_sigma_object"] = volumes.sigma_object
+            prog["u_atlas_tiles"].value = atlas.tiles
         bind_textures(prog, samplers)
         for unit, tex in enumerate(packs):
             tex.bind_to_image(unit, read=False, write=True, level=0)
