@@ -29,6 +29,40 @@ PROFILE_X_M = (-0.26, -0.285)  # across the mug's shadow, 8.5 and 11 cm behind i
 BUNNY_BEHIND_M = (0.06, 0.085, 0.11)
 
 
+def back_project(cam, px, height):
+    """The point at ``height`` above the desk (m) seen at pixel ``px`` (the photo has no distortion)."""
+    rotation, t = cam.world_to_camera[:3, :3], cam.world_to_camera[:3, 3]
+    eye = -rotation.T @ t
+    ray = np.array([(px[0] - cam.K[0, 2]) / cam.K[0, 0], (px[1] - cam.K[1, 2]) / cam.K[1, 1], 1.0]) @ rotation
+    return eye + (height - eye[1]) / ray[1] * ray
+
+
+def sample(cam, image, points):
+    """``image`` (H, W) bilinearly at the pixels of the world ``points`` (N, 3)."""
+    p = (np.c_[points, np.ones(len(points))] @ cam.world_to_camera.T)[:, :3] @ cam.K.T
+    uv = (p[:, :2] / p[:, 2:]).astype(np.float32)
+    return cv2.remap(np.asarray(image, np.float32), uv[:, :1], uv[:, 1:], cv2.INTER_LINEAR)[:, 0]
+
+
+def across(x, z0, z1, n=221):
+    """``n`` desk points at ``x`` from z0 to z1 (m): a profile across a shadow travelling along -x."""
+    zs = np.linspace(z0, z1, n)
+    return zs, np.stack([np.full_like(zs, x), np.zeros_like(zs), zs], axis=1)
+
+
+def normalised(profile):
+    """(profile from its core 0 to the lit level 1, core / lit); lit: the brighter end."""
+    lit = max(np.median(profile[:15]), np.median(profile[-15:]))
+    return (profile - profile.min()) / (lit - profile.min()), profile.min() / lit
+
+
+def edge_width(profile, zs):
+    """The 20-80 % width (m) of a normalised profile's edge before its core (lower z)."""
+    c = int(np.argmin(profile))
+    zz, pp = zs[:c + 1][::-1], profile[:c + 1][::-1]
+    return abs(np.interp(0.8, pp, zz) - np.interp(0.2, pp, zz))
+
+
 def main(argv: list[str]) -> int:
     from deltafield.methods import open_renderer
     from deltafield.scene.loader import load_scene
@@ -36,32 +70,7 @@ def main(argv: list[str]) -> int:
 
     scene = load_scene(ROOT / "examples" / "desk" / "scene.toml")
     cam = scene.camera
-    rotation, t = cam.world_to_camera[:3, :3], cam.world_to_camera[:3, 3]
-    eye = -rotation.T @ t
-
-    def back_project(px, height):
-        ray = np.array([(px[0] - cam.K[0, 2]) / cam.K[0, 0], (px[1] - cam.K[1, 2]) / cam.K[1, 1], 1.0]) @ rotation
-        return eye + (height - eye[1]) / ray[1] * ray
-
-    def sample(image, points):
-        p = (np.c_[points, np.ones(len(points))] @ cam.world_to_camera.T)[:, :3] @ cam.K.T
-        uv = (p[:, :2] / p[:, 2:]).astype(np.float32)
-        return cv2.remap(np.asarray(image, np.float32), uv[:, :1], uv[:, 1:], cv2.INTER_LINEAR)[:, 0]
-
-    def across(x, z0, z1, n=221):
-        zs = np.linspace(z0, z1, n)
-        return zs, np.stack([np.full_like(zs, x), np.zeros_like(zs), zs], axis=1)
-
-    def normalised(profile):
-        lit = max(np.median(profile[:15]), np.median(profile[-15:]))
-        return (profile - profile.min()) / (lit - profile.min()), profile.min() / lit
-
-    def edge_width(profile, zs):
-        c = int(np.argmin(profile))
-        zz, pp = zs[:c + 1][::-1], profile[:c + 1][::-1]
-        return abs(np.interp(0.8, pp, zz) - np.interp(0.2, pp, zz))
-
-    rim = [back_project(p, MUG_HEIGHT_M) for p in MUG_RIM_PX]
+    rim = [back_project(cam, p, MUG_HEIGHT_M) for p in MUG_RIM_PX]
     radius = 0.5 * float(np.linalg.norm(rim[0] - rim[1]))
     centre_x = 0.5 * float(rim[0][0] + rim[1][0])
     print(f"mug: radius {radius:.4f} m at x = {centre_x:.4f}, z = {MUG_SHADOW_Z_M} m")
@@ -69,7 +78,7 @@ def main(argv: list[str]) -> int:
     real = {}
     for x in PROFILE_X_M:
         zs, points = across(x, 0.08, 0.30)
-        real[x], depth = normalised(sample(photo, points))
+        real[x], depth = normalised(sample(cam, photo, points))
         print(f"photo, {100 * (centre_x - x):.1f} cm behind: edge {100 * edge_width(real[x], zs):.1f} cm, "
               f"core/lit {depth:.3f}")
     n = 48
@@ -92,7 +101,7 @@ def main(argv: list[str]) -> int:
                 np.maximum(renderer.read("direct_irradiance_mu").mean(axis=2), 1e-9)
         for x in PROFILE_X_M:
             zs, points = across(x, 0.08, 0.30)
-            profile, depth = normalised(sample(ratio, points))
+            profile, depth = normalised(sample(cam, ratio, points))
             rms = float(np.sqrt(np.mean((profile - real[x]) ** 2)))
             print(f"  {degrees:4.1f} deg, {100 * (centre_x - x):.1f} cm behind: edge {100 * edge_width(profile, zs):.1f} cm, "
                   f"core/lit {depth:.3f}, RMS against the photo {rms:.3f}")
@@ -100,7 +109,7 @@ def main(argv: list[str]) -> int:
             renderer.render_frame()
             images = renderer.images()
         over = images.composite.mean(axis=2) / np.maximum(images.background.mean(axis=2), 1e-6)
-        cores = [float(sample(over, across(-behind, -0.12, 0.12, 201)[1]).min()) for behind in BUNNY_BEHIND_M]
+        cores = [float(sample(cam, over, across(-behind, -0.12, 0.12, 201)[1]).min()) for behind in BUNNY_BEHIND_M]
         print(f"  {degrees:4.1f} deg, the bunny ({scene.settings.method}) composite/photo at "
               + ", ".join(f"{100 * b:.1f} cm: {c:.3f}" for b, c in zip(BUNNY_BEHIND_M, cores)))
     return 0

@@ -290,6 +290,22 @@ def test_reduced_resolution_gather_stays_close(ctx):
     assert err < 0.15, f"upsampled delta off by {err:.3f} of the full-resolution one"
 
 
+def test_a_second_bounce_sends_on_what_the_real_surfaces_gather(ctx):
+    """dvct_real_bounces 2 adds the first bounce gathered again at the real
+    surfaces: more light on every channel, less than the largest albedo times
+    the first (measured 0.19 red, 0.06 green and blue), and most in red, which
+    the red card sends back to the floor and the floor to it."""
+    emitted = {}
+    for bounces in (1, 2):
+        with open_renderer(_tiny(dvct_real_bounces=bounces), ctx) as renderer:
+            renderer.render_frame()
+            emitted[bounces] = renderer.read("real_emission_volume")[..., 0].sum(axis=(0, 1, 2))
+    albedo_max = max(float(np.max(m.albedo_rgb)) for m in renderer.scene.real)
+    added = (emitted[2] - emitted[1]) / emitted[1]
+    assert np.all(added > 0.01) and np.all(added < albedo_max)
+    assert added[0] > 2 * added[1] and added[0] > 2 * added[2]
+
+
 def test_pixels_the_upsampling_cannot_fill_get_their_own_cones(ctx):
     """The listed pixels (an edge, a thin part of O) get what the full-resolution
     gather gives them, in the gather and in the direct irradiance it is added to."""
@@ -336,7 +352,7 @@ def _delta_and_real_emission(scene, ctx):
 
 
 def test_a_photo_of_the_model_gives_the_models_emission(ctx):
-    scene = _tiny()
+    scene = _tiny(dvct_real_bounces=1)  # as the photo: a render of the directly lit real scene
     with open_renderer(scene, ctx) as renderer:  # the demo's photo: the real scene lit directly, no bounce
         photo = np.asarray(renderer.scene.background_rgb).copy()
     model_delta, model_emission, real = _delta_and_real_emission(_with_photo(scene, photo), ctx)

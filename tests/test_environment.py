@@ -267,7 +267,10 @@ def test_cones_block_about_pi_l_sin2_of_a_disc_under_a_uniform_sky(height_cells,
     assert 0.95 < (e_mu[0] - e_rho[0]) / analytic < 1.25
 
 
-def test_surfel_light_matches_the_oracle_and_marks_what_o_changes(ctx):
+@pytest.mark.parametrize("emission", [False, True])
+def test_surfel_light_matches_the_oracle_and_marks_what_o_changes(ctx, emission):
+    """The environment's light on surfels (emission False), and with the emission
+    volumes' light too (True: the real scene's second bounce reads them)."""
     from deltafield.gpu.lpv import LPVGrid
     from deltafield.gpu.passes.rsm import RSMPass
     from deltafield.gpu.passes.surfel_light import SurfelLightPass
@@ -277,7 +280,8 @@ def test_surfel_light_matches_the_oracle_and_marks_what_o_changes(ctx):
     n = RES
     ball = np.zeros((n, n, n))
     ball[4:6, 4:6, 3:5] = 0.9  # O's coverage
-    vol = _empty_volumes(n, sigma_object=ball)
+    glow = rng.uniform(0, 0.5, (n, n, n, 3, 4)) * (rng.uniform(size=(n, n, n, 1, 1)) < 0.3) if emission else None
+    vol = _empty_volumes(n, sigma_object=ball, **({"emission_real": glow} if emission else {}))
     sky = rng.uniform(0.2, 1.0, (4, 8, 3))
     volumes = _gpu_volumes(ctx, vol, sky)
     r = 4
@@ -296,7 +300,7 @@ def test_surfel_light_matches_the_oracle_and_marks_what_o_changes(ctx):
                                 albedo_area.astype("f4"), "test")
     rsm_rho, rsm_mu = RSMPass(ctx).make_targets(r, "rho"), RSMPass(ctx).make_targets(r, "mu")
     light_pass.run(surfels=surfels, grid=LPVGrid(ORIGIN, CELL, n), volumes=volumes, rsm_rho=rsm_rho, rsm_mu=rsm_mu,
-                   cone_count=16, start_cells=1.0, object_opacity="coverage", first_object_id=2)
+                   cone_count=16, start_cells=1.0, object_opacity="coverage", first_object_id=2, emission=emission)
     read = {name: {k: np.frombuffer(getattr(rsm, k).read(), np.float32).reshape(r, r, 4) for k in ("pos_id", "flux")}
             for name, rsm in (("rho", rsm_rho), ("mu", rsm_mu))}
     for j in range(r):

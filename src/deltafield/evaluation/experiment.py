@@ -57,7 +57,7 @@ class Plan:
         ("dvct 64 cones", (("dvct_cones", 64),)),
         ("dvct full-res gather", (("dvct_gather_scale", 1),)), ("dvct volume x8", (("volume_scale", 8.0),)),
         ("dvct 64^3", (("lpv", 64),)), ("dvct extinction", (("dvct_object_opacity", "extinction"),)),
-        ("dvct no sources", (("dvct_environment_sources", 0),)))
+        ("dvct no sources", (("dvct_environment_sources", 0),)), ("dvct one bounce", (("dvct_real_bounces", 1),)))
 
     def __post_init__(self):
         if self.lpv not in self.lpv_resolutions or self.steps not in self.propagation_steps:

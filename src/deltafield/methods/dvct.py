@@ -9,6 +9,7 @@ tests' oracle):
 * the real scene's extinction, voxelized from the real meshes once, and O's
   cells, filled inside, read by coverage or extinction (``dvct_object_opacity``);
 * the real scene's emission: the VPLs of mu's RSMs, and an environment's surfels,
+  and (``dvct_real_bounces`` 2) their light gathered once more at real surfels,
   built once with the lights (``build_static``); or, with ``dvct_real_radiance
   = "photo"``, the photo's radiance where the camera sees (``photo_radiance``);
 * the delta's emission: the RSM texels that differ between rho and mu, O's lit
@@ -28,6 +29,7 @@ cell on screen (``gather_scale``) and is upsampled by depth and normal.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -117,7 +119,7 @@ def environment_texture(ctx, environment, cone_count: int):
 
 
 @register("dvct", settings=("vpl_offset_cells", "dvct_cones", "dvct_start_cells", "dvct_gather_scale",
-                            "dvct_object_opacity", "dvct_environment_sources", "dvct_real_radiance",
+                            "dvct_object_opacity", "dvct_environment_sources", "dvct_real_radiance", "dvct_real_bounces",
                             "environment_lights"),
           help="delta voxel cone tracing: dr's shadows plus the indirect delta (O's bounce, the bounce it "
                "removes and the bounce it blocks) gathered by cones through the real scene's and the delta's "
@@ -202,7 +204,8 @@ class DVCTRenderer(RSMInjection, DRRenderer):
 
     def build_static(self) -> None:
         """The real scene's emission: every light's VPLs of mu, and the
-        environment's (its surfels in mu), once. With ``dvct_real_radiance =
+        environment's (its surfels in mu), and their second bounce
+        (``dvct_real_bounces``), once. With ``dvct_real_radiance =
         "photo"`` the surfaces the camera sees emit what the photo measured
         instead, and the modelled VPLs only where the camera does not see
         (:mod:`deltafield.methods.photo_radiance`)."""
@@ -213,6 +216,32 @@ class DVCTRenderer(RSMInjection, DRRenderer):
             self.inject_real_scene()
             if self.surfel_light is not None:
                 self.inject_field_pass.run(rsm=self.surfel_light[1], grid=self.grid, settings=s, atlas=self.atlas)
+        self._publish(self.volumes.real)
+        self.pack_pass.run(volumes=self.volumes, packs=self.volumes.real_pack, part="real")
+        if s.dvct_real_radiance == "model" and s.dvct_real_bounces == 2:
+            self._inject_second_bounce()
+
+    def _inject_second_bounce(self) -> None:
+        """The real scene's first bounce (the packs as built) gathered by the cones
+        at surfels on the real surfaces, reflected by their albedos and added to
+        the real scene's emission. The environment is black for it: its own light
+        on the surfels is already the first bounce (``surfel_light``)."""
+        s, grid = self.scene.settings, self.grid
+        light_pass = SurfelLightPass.shared(self.ctx)
+        r = min(SURFEL_RESOLUTION, s.rsm_resolution)
+        # Only mu's light is taken: real surfels alone, seeded apart from the environment's.
+        surfels = light_pass.upload(*sample_surfels(self.scene.real, [], grid.origin_world, grid.max_world, r, seed=1),
+                                    "dvct.bounce_surfels")
+        black = environment_texture(self.ctx, None, s.dvct_cones)
+        pair = (self.rsm_pass.make_targets(r, "dvct.bounce.rho"), self.rsm_pass.make_targets(r, "dvct.bounce.mu"))
+        try:
+            light_pass.run(surfels=surfels, grid=grid, volumes=dataclasses.replace(self.volumes, environment=black),
+                           rsm_rho=pair[0], rsm_mu=pair[1], cone_count=s.dvct_cones, start_cells=s.dvct_start_cells,
+                           object_opacity=s.dvct_object_opacity, first_object_id=len(self.real) + 1, emission=True)
+            self.inject_field_pass.run(rsm=pair[1], grid=grid, settings=s, atlas=self.atlas)  # onto the first
+        finally:
+            for obj in (surfels, black, *pair):
+                obj.release()
         self._publish(self.volumes.real)
         self.pack_pass.run(volumes=self.volumes, packs=self.volumes.real_pack, part="real")
 

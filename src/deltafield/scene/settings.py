@@ -100,6 +100,11 @@ class Settings:
         "brighter than 4x the cone-averaged radiance about them) out of an environment light as shadow-mapped "
         "directional lights, whose crisp shadows and bounce the cones would blur; the rest of the environment stays "
         "with the cones (scene/environment.py: compact_sources; docs/evaluation.md measures 0-8)", ge=0, le=16)
+    dvct_real_bounces: Literal[1, 2] = setting(
+        2, "bounces of the real scene's own light in `dvct`'s model of it (`dvct_real_radiance = \"model\"`): 1, "
+        "the lights' first bounce (their RSMs); 2, that light gathered once more by the cones at surfels on the real "
+        "surfaces and sent on (built once with the lights); the bounce O blocks between real surfaces is the "
+        "real scene's whole light, so 2 holds more of it (docs/evaluation.md measures both)")
     dvct_real_radiance: Literal["model", "photo"] = setting(
         "model", "where `dvct` takes the real scene's outgoing light from: `model`, the lights' first bounce on the "
         "modelled albedos (their RSMs); `photo`, the photo's radiance on the surfaces the camera sees (every bounce "

@@ -96,19 +96,22 @@ class SurfelLightPass(RenderPass):
     writes = {"rsm_rho": "RSMTargets of the surfels' size: rho's surfel light",
               "rsm_mu": "RSMTargets of the surfels' size: mu's"}
     options = {"cone_count": "cones per surfel", "start_cells": "where cones start, in cells",
-               "object_opacity": "settings.dvct_object_opacity", "first_object_id": "O's first object id"}
+               "object_opacity": "settings.dvct_object_opacity", "first_object_id": "O's first object id",
+               "emission": "whether the cones read the emission volumes too (default: the environment alone)"}
 
     def __init__(self, ctx):
         super().__init__(ctx)
         self._variants: dict[str, object] = {}
 
-    def _program(self, object_opacity: str):
-        if object_opacity not in self._variants:
-            # CONE_EMISSION 0: the cones read only the extinction, so only the environment lights the surfels.
-            defines = {"OBJECT_COVERAGE": int(object_opacity == "coverage"), "CONE_EMISSION": 0}
+    def _program(self, object_opacity: str, emission: bool):
+        key = (object_opacity, emission)
+        if key not in self._variants:
+            # CONE_EMISSION 0: the cones read only the extinction, so only the environment lights the
+            # surfels; 1: the emission volumes' light too (the real scene's second bounce).
+            defines = {"OBJECT_COVERAGE": int(object_opacity == "coverage"), "CONE_EMISSION": int(emission)}
             prog = programs.program(self.ctx, "surfel_light", ("vert", "frag"), defines, vertex="fullscreen")
-            self._variants[object_opacity] = (prog, self.ctx.vertex_array(prog, []))
-        return self._variants[object_opacity]
+            self._variants[key] = (prog, self.ctx.vertex_array(prog, []))
+        return self._variants[key]
 
     def upload(self, pos_id, normal, albedo_area, label: str) -> Surfels:
         import moderngl
@@ -123,10 +126,10 @@ class SurfelLightPass(RenderPass):
         return Surfels(*textures, r, int(np.count_nonzero(pos_id[..., 3])))
 
     def run(self, *, surfels: Surfels, grid, volumes, rsm_rho, rsm_mu, cone_count: int, start_cells: float,
-            object_opacity: str, first_object_id: int) -> None:
+            object_opacity: str, first_object_id: int, emission: bool = False) -> None:
         import moderngl
 
-        prog, vao = self._program(object_opacity)
+        prog, vao = self._program(object_opacity, emission)
         samplers = {"u_surfel_pos_id": surfels.pos_id, "u_surfel_normal": surfels.normal,
                     "u_surfel_albedo_area": surfels.albedo_area}
         samplers.update(cone_samplers(volumes))
