@@ -131,6 +131,18 @@ def test_memory_refusal_gives_the_estimate_and_the_limit(ctx):
     limits.check_fits(scene, ctx, available=needed.host_bytes + needed.gpu_bytes)  # exactly enough
 
 
+def test_dvcts_unfilled_pixel_list_must_fit_a_storage_block(ctx, monkeypatch):
+    small = limits.gl_limits(ctx) | {"GL_MAX_SHADER_STORAGE_BLOCK_SIZE": 2 ** 17}
+    monkeypatch.setattr(limits, "gl_limits", lambda ctx=None: small)
+    scene = demo(640, 480, TINY, method="dvct", lpv_resolution=8)
+    with pytest.raises(InputError, match=r"^<demo>: camera 640x480: dvct's list of the pixels its upsampling leaves "
+                                         r"to their own cones needs 1.2 MiB, more than .*GL_MAX_SHADER_STORAGE_BLOCK_"
+                                         r"SIZE, 128.0 KiB: a smaller camera, or settings.dvct_gather_scale = 1$"):
+        limits.check_fits(scene, ctx, available=2 ** 40)
+    limits.check_fits(demo(640, 480, TINY, method="dvct", lpv_resolution=8, dvct_gather_scale=1), ctx,
+                      available=2 ** 40)
+
+
 def test_gl_size_limits_refuse_with_the_limit_named(ctx, monkeypatch):
     small = limits.gl_limits(ctx) | {"GL_MAX_TEXTURE_SIZE": 2048, "GL_MAX_3D_TEXTURE_SIZE": 64}
     monkeypatch.setattr(limits, "gl_limits", lambda ctx=None: small)

@@ -144,6 +144,10 @@ def gpu_objects(scene) -> dict[str, int]:
     environment = getattr(scene, "environment", None) is not None
     surfel_side = min(SURFEL_RESOLUTION, s.rsm_resolution)
     surfels = method == "dvct" and environment
+    # dvct's second bounce, at set-up: its surfels (3 rgba32f maps), their RSM pair, a black environment texel
+    second_bounce = (3 * surfel_side ** 2 * RGBA32F + 2 * surfel_side ** 2 * (4 * RGBA32F + DEPTH) + 3 * F32
+                     if method == "dvct" and getattr(s, "dvct_real_radiance", "model") == "model"
+                     and getattr(s, "dvct_real_bounces", 1) == 2 else 0)
     parts = {
         "meshes": meshes,
         "RSMs of rho and mu (one pair, reused by every light)": 2 * texels * (4 * RGBA32F + DEPTH),
@@ -151,9 +155,10 @@ def gpu_objects(scene) -> dict[str, int]:
         "camera targets": gbuffer + pixels * (3 * RGBA32F + 3 * F32 + 2 * F32),
         # Made and freed again, never two at once: the real scene's G-buffer while the panels
         # are drawn; dvct's surfels (3 rgba32f maps) while the environment lights them; with
-        # dvct_real_radiance = "photo", the photo's RSM, then a light's RSM without what the camera sees.
+        # dvct_real_radiance = "photo", the photo's RSM, then a light's RSM without what the camera sees;
+        # dvct's second bounce.
         "the largest temporary target": max(gbuffer, 3 * surfel_side ** 2 * RGBA32F if surfels else 0,
-                                            _photo_rsms(scene)),
+                                            _photo_rsms(scene), second_bounce),
     }
     if method == "dir":
         coverage = cells * F32 if getattr(s, "dir_visibility", "none") == "object" else 0
@@ -177,10 +182,19 @@ def gpu_objects(scene) -> dict[str, int]:
         parts["dvct: emission and extinction volumes, their packs"] = emission + extinction + packs
         env_w, env_h = _environment_texels(scene)
         scale = gather_scale(scene, grid_for(scene))
-        low = 0 if scale == 1 else -(-cam.width // scale) * -(-cam.height // scale) * RGBA32F
+        # scale > 1: the reduced-resolution target, and the list of the pixels the upsampling leaves unfilled
+        low = 0 if scale == 1 else (-(-cam.width // scale) * -(-cam.height // scale) * RGBA32F
+                                    + unfilled_list_bytes(pixels))
         surfel_rsms = 2 * surfel_side ** 2 * (4 * RGBA32F + DEPTH) if surfels else 0  # the environment's bounce
         parts["dvct: gather targets, environment"] = pixels * RGBA32F + low + env_w * env_h * 3 * F32 + surfel_rsms
     return parts
+
+
+def unfilled_list_bytes(pixels: int) -> int:
+    """dvct's list of the pixels its upsampling leaves to their own cones: room for every pixel."""
+    from .gpu.passes.cone_gather import UNFILLED_HEADER
+
+    return 4 * (UNFILLED_HEADER.size + pixels)
 
 
 def _photo_rsms(scene) -> int:
@@ -370,6 +384,16 @@ def _check_storage_buffers(scene, block: int, where: str) -> None:
         raise InputError(f"{where}settings.rsm_resolution = {s.rsm_resolution}: its texel list needs "
                          f"{_size(texel_list)}, more than this GL implementation's GL_MAX_SHADER_STORAGE_BLOCK_SIZE, "
                          f"{_size(block)}")
+    if s.method == "dvct":
+        from .gpu.lpv import grid_for
+        from .methods.dvct import gather_scale
+
+        unfilled = unfilled_list_bytes(scene.camera.width * scene.camera.height)
+        if gather_scale(scene, grid_for(scene)) > 1 and unfilled > block:
+            raise InputError(f"{where}camera {scene.camera.width}x{scene.camera.height}: dvct's list of the pixels "
+                             f"its upsampling leaves to their own cones needs {_size(unfilled)}, more than this GL "
+                             f"implementation's GL_MAX_SHADER_STORAGE_BLOCK_SIZE, {_size(block)}: a smaller camera, "
+                             "or settings.dvct_gather_scale = 1")
     if s.method not in VOLUME_METHODS:
         return
     fields = 2 if s.method == "dlpv" and s.propagate_direct else 1
