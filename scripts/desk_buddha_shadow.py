@@ -56,11 +56,12 @@ KEEP_OUT_M = {"marker paper": ((-0.08, 0.08), (-0.08, 0.08)), "mug's shadow": ((
 # file's is over the bunny, and would leave both outside).
 VOLUME_M = ((-0.12, -0.08, 0.02), (0.28, 0.32, 0.42))
 RADII_DEG = (0.0, 23.0)
+OVERLAY_CROP_PX = ((50, 70), (350, 290))  # (left, top), (right, bottom) of the photo
 
 
 def axis_plane_point(cam, px, axis_xz):
-    """(height m, sideways offset m) of pixel ``px`` on the vertical plane through the axis
-    facing the camera: where a solid of revolution's silhouette lies at each height."""
+    """(height m, sideways offset m, the sideways unit vector) of pixel ``px`` on the vertical
+    plane through the axis facing the camera: where a solid of revolution's silhouette lies."""
     rotation, t = cam.world_to_camera[:3, :3], cam.world_to_camera[:3, 3]
     eye = -rotation.T @ t
     ray = np.array([(px[0] - cam.K[0, 2]) / cam.K[0, 0], (px[1] - cam.K[1, 2]) / cam.K[1, 1], 1.0]) @ rotation
@@ -72,7 +73,8 @@ def axis_plane_point(cam, px, axis_xz):
 
 
 def placement(cam):
-    """(axis x, axis z, [(height, radius)] from the desk to the top), all in metres."""
+    """(axis x, axis z, [(height, radius)] from the desk to the top, the footprint circle's
+    centre (x, z) and radius), all in metres."""
     p = np.array([back_project(cam, px, 0.0)[[0, 2]] for px in BASE_PX])
     # The circle through the three footprint points: |c - p_i|^2 equal for all i.
     a = 2.0 * (p[1:] - p[0])
@@ -80,11 +82,14 @@ def placement(cam):
     centre = np.linalg.solve(a, b)
     base_radius = float(np.linalg.norm(p[0] - centre))
     axis = centre.copy()
+
+    def silhouette(axis):
+        return [[axis_plane_point(cam, (c, row), axis)[:2] for c in (left, right)] for row, left, right in SILHOUETTE_PX]
+
     for _ in range(3):  # the plane depends on the axis: settle it
-        sides = [[axis_plane_point(cam, (c, row), axis)[:2] for c in (left, right)] for row, left, right in SILHOUETTE_PX]
-        middle = float(np.mean([0.5 * (l[1] + r[1]) for l, r in sides]))
+        middle = float(np.mean([0.5 * (l[1] + r[1]) for l, r in silhouette(axis)]))
         axis = axis + middle * axis_plane_point(cam, TOP_PX, axis)[2][[0, 2]]
-    sides = [[axis_plane_point(cam, (c, row), axis)[:2] for c in (left, right)] for row, left, right in SILHOUETTE_PX]
+    sides = silhouette(axis)
     top = axis_plane_point(cam, TOP_PX, axis)[0]
     rings = sorted((0.5 * (l[0] + r[0]), 0.5 * abs(l[1] - r[1])) for l, r in sides)
     rings = [(0.0, base_radius)] + [ring for ring in rings if ring[0] > 0.01] + [(top, 0.0)]
@@ -95,7 +100,8 @@ def lathe(rings, n=48):
     """A closed solid of revolution about +y: ``rings`` = [(height, radius)], bottom to top."""
     angles = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
     circle = np.stack([np.cos(angles), np.zeros(n), np.sin(angles)], axis=1)
-    vertices = np.concatenate([circle * r + [0.0, h, 0.0] for h, r in rings] + [[[0.0, 0.0, 0.0], [0.0, rings[-1][0], 0.0]]])
+    caps = [[0.0, 0.0, 0.0], [0.0, rings[-1][0], 0.0]]
+    vertices = np.concatenate([circle * r + [0.0, h, 0.0] for h, r in rings] + [caps])
     bottom, top = len(rings) * n, len(rings) * n + 1
     faces = []
     for k in range(len(rings) - 1):
@@ -152,16 +158,25 @@ def main(argv: list[str]) -> int:
         profiles[behind] = zs, points
     photo = np.asarray(scene.background_rgb, np.float64).mean(axis=2)
 
+    real = {}
+
     def report(label, image, hidden):
-        """One line per profile: edges, core / lit; None where O hides part of the profile."""
+        """One line per profile: edge widths, where the shadow is below half depth, core / lit,
+        RMS against the photo's normalised profile; none where O hides part of the profile."""
         for behind, (zs, points) in profiles.items():
             if sample(cam, hidden.astype(np.float32), points).max() > 0.0:
                 print(f"  {label}, {100 * behind:.0f} cm behind: partly hidden by the object")
                 continue
             profile, depth = normalised(sample(cam, image, points))
             front, back = both_edges(profile, zs)
+            dark = zs[profile < 0.5]
+            rms = ""
+            if behind in real:
+                rms = f", RMS against the photo {np.sqrt(np.mean((profile - real[behind]) ** 2)):.3f}"
             print(f"  {label}, {100 * behind:.0f} cm behind: edges {100 * front:.1f} / {100 * back:.1f} cm, "
-                  f"core/lit {depth:.3f} at z = {zs[np.argmin(profile)]:.3f} m")
+                  f"half depth z = {dark.min():.3f}..{dark.max():.3f} m, core/lit {depth:.3f}{rms}")
+            if label == "photo":
+                real[behind] = profile
 
     print("photo (radiance):")
     report("photo", photo, np.zeros(photo.shape, bool))
@@ -186,14 +201,16 @@ def main(argv: list[str]) -> int:
             points = np.concatenate([points for _, points in profiles.values()])
             mu_rgb = np.median([sample(cam, mu[..., c], points) for c in range(3)], axis=1)
             desk_rgb = scene.real[0].albedo_rgb / np.pi * mu_rgb
-            uniform = dataclasses.replace(lit, background_rgb=np.broadcast_to(desk_rgb, photo.shape + (3,)).astype(np.float32).copy())
+            desk = np.broadcast_to(desk_rgb, photo.shape + (3,)).astype(np.float32)
+            uniform = dataclasses.replace(lit, background_rgb=desk)
             with open_renderer(uniform) as renderer:
                 renderer.render_frame()
                 images = renderer.images()
             report(f"{degrees:4.1f} deg, {scene.settings.method} composite/desk",
                    images.composite.mean(axis=2) / desk_rgb.mean(), images.mask)
 
-    overlay = cv2.imread(str(PHOTO))
+    photo_bgr = cv2.imread(str(PHOTO))
+    overlay = photo_bgr.copy()
     ratio, mask = half_depth[23.0]
     shadow = ((ratio < 0.5 * (1 + ratio[~mask].min())) & ~mask).astype(np.uint8)
     for region, colour in ((mask.astype(np.uint8), (255, 255, 0)), (shadow, (0, 255, 255))):
@@ -203,8 +220,14 @@ def main(argv: list[str]) -> int:
         p = (np.c_[points[[0, -1]], np.ones(2)] @ cam.world_to_camera.T)[:, :3] @ cam.K.T
         uv = (p[:, :2] / p[:, 2:]).round().astype(int)
         cv2.line(overlay, tuple(uv[0]), tuple(uv[1]), (255, 0, 255), 1)
+    # The photo and the overlay side by side, the statue and its shadow 1.5 x (as desk_light_check.png).
+    (x0, y0), (x1, y1) = OVERLAY_CROP_PX
+    panels = [cv2.resize(im[y0:y1, x0:x1], None, fx=1.5, fy=1.5, interpolation=cv2.INTER_CUBIC)
+              for im in (photo_bgr, overlay)]
+    gap = np.full((panels[0].shape[0], 8, 3), 255, np.uint8)
     args.overlay.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(args.overlay), overlay)
+    side_by_side = np.concatenate([panels[0], gap, panels[1]], axis=1)
+    cv2.imwrite(str(args.overlay), side_by_side, [cv2.IMWRITE_PNG_COMPRESSION, 9])
     print(f"overlay: {args.overlay}")
     return 0
 
