@@ -19,7 +19,12 @@ render's own lit level (so the photo's real shadow is not counted twice). Writes
 (the stand-in's outline cyan, its 23° shadow's half-depth line yellow, the profiles magenta)
 to ``out/desk_buddha_shadow.png``, or to the path given with ``--overlay``.
 
-Usage: python scripts/desk_buddha_shadow.py [--overlay PNG]
+With ``--sky HDR`` the file's fill is replaced by that sky (desk_fill_sky.py), which only the
+default method reads as a sky O hides (``dr`` takes its median cut into crisp lights);
+``--radii`` sets the sun radii (the overlay's is the file's), ``--stand-in-only`` leaves
+``happy.obj`` out.
+
+Usage: python scripts/desk_buddha_shadow.py [--overlay PNG] [--sky HDR] [--radii DEG ...] [--stand-in-only]
 Needs ../shared/data beside the checkout (examples/desk reads it).
 """
 
@@ -34,7 +39,8 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from desk_soft_light import across, back_project, edge_width, normalised, sample  # noqa: E402
+from desk_soft_light import (across, back_project, edge_width, normalised, over_uniform_desk,  # noqa: E402
+                             sample, with_sky)
 
 ROOT = Path(__file__).resolve().parents[1]
 HAPPY_OBJ = ROOT.parent / "shared" / "data" / "desk" / "happy.obj"
@@ -55,7 +61,6 @@ KEEP_OUT_M = {"marker paper": ((-0.08, 0.08), (-0.08, 0.08)), "mug's shadow": ((
 # The light volume for the default method: a 0.4 m cube over the statue and its shadow (the
 # file's is over the bunny, and would leave both outside).
 VOLUME_M = ((-0.12, -0.08, 0.02), (0.28, 0.32, 0.42))
-RADII_DEG = (0.0, 23.0)
 OVERLAY_CROP_PX = ((50, 70), (350, 290))  # (left, top), (right, bottom) of the photo
 
 
@@ -122,6 +127,9 @@ def both_edges(profile, zs):
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--overlay", type=Path, default=ROOT / "out" / "desk_buddha_shadow.png")
+    parser.add_argument("--sky", type=Path, help="replace the file's fill by this sky (desk_fill_sky.py)")
+    parser.add_argument("--radii", type=float, nargs="+", help="sun radii, degrees (default: 0 and the file's)")
+    parser.add_argument("--stand-in-only", action="store_true", help="leave happy.obj out")
     args = parser.parse_args(argv)
 
     from deltafield.methods import open_renderer
@@ -129,7 +137,9 @@ def main(argv: list[str]) -> int:
     from deltafield.scene.model import MeshInstance, VolumeBounds
     from deltafield.scene.reading import read_mesh
 
-    scene = load_scene(ROOT / "examples" / "desk" / "scene.toml")
+    scene = with_sky(load_scene(ROOT / "examples" / "desk" / "scene.toml"), args.sky)
+    file_radius = scene.lights[0].angular_radius_deg
+    radii = args.radii or [0.0, file_radius]
     cam = scene.camera
     axis_x, axis_z, rings, centre, base_radius = placement(cam)
     height = rings[-1][0]
@@ -182,9 +192,9 @@ def main(argv: list[str]) -> int:
     report("photo", photo, np.zeros(photo.shape, bool))
     half_depth = {}
     volume = VolumeBounds(np.array(VOLUME_M[0]), np.array(VOLUME_M[1]))
-    for obj in (stand_in, happy):
+    for obj in (stand_in,) if args.stand_in_only else (stand_in, happy):
         print(f"{obj.name}:")
-        for degrees in RADII_DEG:
+        for degrees in radii:
             sun = dataclasses.replace(scene.lights[0], angular_radius_deg=degrees)
             lit = dataclasses.replace(scene, synthetic=[obj], lights=[sun] + list(scene.lights[1:]), volume=volume)
             with open_renderer(lit.with_settings(method="dr", rsm_resolution=1024)) as renderer:
@@ -192,26 +202,14 @@ def main(argv: list[str]) -> int:
                 ratio = renderer.read("direct_irradiance").mean(axis=2) / \
                     np.maximum(renderer.read("direct_irradiance_mu").mean(axis=2), 1e-9)
                 mask = renderer.images().mask
-                mu = renderer.read("direct_irradiance_mu")
             report(f"{degrees:4.1f} deg, dr rho/mu", ratio, mask)
             if obj is stand_in:
                 half_depth[degrees] = ratio, mask
-            # The default method over a uniform desk at the render's lit level (albedo / pi x
-            # mu's direct irradiance on the profiles): composite / desk is the render's own shadow.
-            points = np.concatenate([points for _, points in profiles.values()])
-            mu_rgb = np.median([sample(cam, mu[..., c], points) for c in range(3)], axis=1)
-            desk_rgb = scene.real[0].albedo_rgb / np.pi * mu_rgb
-            desk = np.broadcast_to(desk_rgb, photo.shape + (3,)).astype(np.float32)
-            uniform = dataclasses.replace(lit, background_rgb=desk)
-            with open_renderer(uniform) as renderer:
-                renderer.render_frame()
-                images = renderer.images()
-            report(f"{degrees:4.1f} deg, {scene.settings.method} composite/desk",
-                   images.composite.mean(axis=2) / desk_rgb.mean(), images.mask)
+            report(f"{degrees:4.1f} deg, {scene.settings.method} composite/desk", *over_uniform_desk(lit))
 
     photo_bgr = cv2.imread(str(PHOTO))
     overlay = photo_bgr.copy()
-    ratio, mask = half_depth[23.0]
+    ratio, mask = half_depth.get(file_radius, half_depth[radii[-1]])
     shadow = ((ratio < 0.5 * (1 + ratio[~mask].min())) & ~mask).astype(np.uint8)
     for region, colour in ((mask.astype(np.uint8), (255, 255, 0)), (shadow, (0, 255, 255))):
         contours, _ = cv2.findContours(region, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
