@@ -131,7 +131,7 @@ def gpu_objects(scene) -> dict[str, int]:
     from .methods.dir import MAX_VPLS
     from .gpu.passes.cone_pack import DELTA_PACKS, REAL_PACKS
     from .gpu.lpv import grid_for
-    from .methods.dvct import SURFEL_RESOLUTION, gather_scale
+    from .methods.dvct import SURFEL_RESOLUTION, gather_scale, second_bounce_surfel_side
 
     s, cam = scene.settings, scene.camera
     pixels, texels, n = cam.width * cam.height, s.rsm_resolution ** 2, s.lpv_resolution
@@ -145,7 +145,8 @@ def gpu_objects(scene) -> dict[str, int]:
     surfel_side = min(SURFEL_RESOLUTION, s.rsm_resolution)
     surfels = method == "dvct" and environment
     # dvct's second bounce, at set-up: its surfels (3 rgba32f maps), their RSM pair, a black environment texel
-    second_bounce = (3 * surfel_side ** 2 * RGBA32F + 2 * surfel_side ** 2 * (4 * RGBA32F + DEPTH) + 3 * F32
+    bounce_side = second_bounce_surfel_side(s)
+    second_bounce = (3 * bounce_side ** 2 * RGBA32F + 2 * bounce_side ** 2 * (4 * RGBA32F + DEPTH) + 3 * F32
                      if method == "dvct" and getattr(s, "dvct_real_radiance", "model") == "model"
                      and getattr(s, "dvct_real_bounces", 1) == 2 else 0)
     parts = {

@@ -81,6 +81,16 @@ class ConeVolumes:
 SURFEL_RESOLUTION = 128
 
 
+def second_bounce_surfel_side(settings) -> int:
+    """Surfels per side for the real scene's second bounce: the volume's cells per
+    edge (a quarter of them points on the real surfaces, both sides), at most
+    SURFEL_RESOLUTION. The second bounce is smooth: on the four evaluation scenes
+    32^2 (at 32^3 cells) gave the errors of 64^2 and 128^2 within 0.006, and 128^2
+    cost 280 ms of every set-up on the demo at 640 x 480, which the viewer pays
+    each time O moves (docs/performance.md, "Viewer")."""
+    return min(settings.lpv_resolution, SURFEL_RESOLUTION, settings.rsm_resolution)
+
+
 # The largest automatic gather scale (pixels per gather pixel along each axis).
 MAX_GATHER_SCALE = 16
 
@@ -228,7 +238,7 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         on the surfels is already the first bounce (``surfel_light``)."""
         s, grid = self.scene.settings, self.grid
         light_pass = SurfelLightPass.shared(self.ctx)
-        r = min(SURFEL_RESOLUTION, s.rsm_resolution)
+        r = second_bounce_surfel_side(s)
         # Only mu's light is taken: real surfels alone, seeded apart from the environment's.
         surfels = light_pass.upload(*sample_surfels(self.scene.real, [], grid.origin_world, grid.max_world, r, seed=1),
                                     "dvct.bounce_surfels")
