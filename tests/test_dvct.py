@@ -293,7 +293,7 @@ def test_reduced_resolution_gather_stays_close(ctx):
 def test_a_second_bounce_sends_on_what_the_real_surfaces_gather(ctx):
     """dvct_real_bounces 2 adds the first bounce gathered again at the real
     surfaces: more light on every channel, less than the largest albedo times
-    the first (measured 0.19 red, 0.06 green and blue), and most in red, which
+    the first (measured 0.18 red, 0.06 green and blue), and most in red, which
     the red card sends back to the floor and the floor to it."""
     emitted = {}
     for bounces in (1, 2):
