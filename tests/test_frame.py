@@ -235,6 +235,33 @@ def test_a_soft_light_keeps_the_lit_floor_and_spreads_the_shadow_edge(ctx):
     assert soft[real].sum() == pytest.approx(crisp[real].sum(), rel=0.03)
 
 
+@pytest.mark.parametrize("degrees", [0.0, 4.0])
+def test_rho_and_mu_shaded_in_one_pass_equal_two_passes(ctx, monkeypatch, degrees):
+    """The paired shade (both maps, two targets) gives each target what its own pass
+    gives, bit for bit, for a hard and a soft light."""
+    from deltafield.methods.base import Renderer
+
+    def read(renderer):
+        renderer.render_frame()
+        return renderer.read("direct_irradiance"), renderer.read("direct_irradiance_mu")
+
+    scene = _soft(demo_scene(160, 120, Settings(method="dr")), degrees)
+    with open_renderer(scene, ctx) as renderer:
+        paired = read(renderer)
+
+    def one_map_at_a_time(self, light, view, gbuffer, rho, mu, clear):
+        for wanted, rsm, target in ((rho, self.rsm_rho, self.direct_fbo), (mu, self.rsm_mu, self.direct_mu_fbo)):
+            if wanted:
+                self.shade_pass.run(gbuffer=gbuffer, light=light, view=view, shadow_map=rsm.depth,
+                                    irradiance=target, clear=clear)
+
+    monkeypatch.setattr(Renderer, "shade", one_map_at_a_time)
+    with open_renderer(scene, ctx) as renderer:
+        separate = read(renderer)
+    assert paired[0].any() and not np.array_equal(paired[0], paired[1])  # O's shadow is in rho's only
+    assert np.array_equal(paired[0], separate[0]) and np.array_equal(paired[1], separate[1])
+
+
 def test_spot_light_keeps_the_contact_shadow_of_a_small_cube(ctx):
     """A 4 cm cube on the floor under a spot 1.2 m away: the floor in its
     analytic shadow, right up to its base, loses the spot's direct light (dr).

@@ -133,6 +133,7 @@ class Renderer:
         self.gbuffer = self.gbuffer_pass.make_targets(size, "rho")
         self.direct_tex, self.direct_fbo = self.shade_pass.make_target(size)
         self.direct_mu_tex, self.direct_mu_fbo = self.shade_pass.make_target(size, "direct_irradiance_mu")
+        self.direct_pair_fbo = self.shade_pass.make_pair_target(self.direct_tex, self.direct_mu_tex)
         self.out_tex, self.out_fbo = self.composite_pass.make_target(size)
         self.background = ctx.texture(size, 3, np.ascontiguousarray(scene.background_rgb, dtype=np.float32).tobytes(),
                                       dtype="f4")
@@ -251,6 +252,10 @@ class Renderer:
         """Shadow-mapped direct irradiance of ``gbuffer``'s pixels: with rho's map
         into ``direct_tex``, with mu's into ``direct_mu_tex`` (this light's RSMs
         must be in place)."""
+        if rho and mu:
+            self.shade_pass.run(gbuffer=gbuffer, light=light, view=view, shadow_map=self.rsm_rho.depth,
+                                shadow_map_mu=self.rsm_mu.depth, irradiance=self.direct_pair_fbo, clear=clear)
+            return
         if rho:
             self.shade_pass.run(gbuffer=gbuffer, light=light, view=view, shadow_map=self.rsm_rho.depth,
                                 irradiance=self.direct_fbo, clear=clear)
@@ -463,7 +468,8 @@ class Renderer:
             mesh.release()
         for targets in (self.rsm_rho, self.rsm_mu, self.gbuffer):
             targets.release()
-        for obj in (self.direct_tex, self.direct_fbo, self.direct_mu_tex, self.direct_mu_fbo, self.out_tex,
+        for obj in (self.direct_pair_fbo, self.direct_tex, self.direct_fbo, self.direct_mu_tex, self.direct_mu_fbo,
+                    self.out_tex,
                     self.out_fbo, self.background, self.remap):
             obj.release()
 

@@ -1,9 +1,17 @@
 // Direct irradiance (W/m^2) from one light at every G-buffer pixel, with the
-// light's shadow map; summed over lights by additive blending.
+// light's shadow map; summed over lights by additive blending. SHADE_PAIR: with
+// rho's map and mu's at once, into two targets (the receiver, its light and
+// its place in the map are the same for both; two passes paid for them twice).
 #include "common/light.glsl"
+#ifndef SHADE_PAIR
+#define SHADE_PAIR 0
+#endif
 uniform sampler2D u_pos_id;
 uniform sampler2D u_normal;
 uniform sampler2DShadow u_shadow_map;
+#if SHADE_PAIR
+uniform sampler2DShadow u_shadow_map_mu;
+#endif
 uniform mat4 u_light_view_proj;
 uniform float u_normal_offset_m;        // move the lookup off the surface against acne,
 uniform float u_normal_offset_slope_m;  // plus this much times (1 - cos) towards grazing light
@@ -20,6 +28,9 @@ uniform float u_depth_bias_m;
 #endif
 #if SOFT_SHADOWS
 uniform sampler2D u_depth_raw;
+#if SHADE_PAIR
+uniform sampler2D u_depth_raw_mu;
+#endif
 uniform float u_tan_radius;      // tan a
 uniform float u_depth_span_m;    // metres per unit of window depth
 uniform float u_map_size_m;      // the map's edge in metres
@@ -33,6 +44,9 @@ const int FILTER_TAPS = 32;
 const float MAX_SEARCH_SHARE = 0.125;
 
 layout(location = 0) out vec4 out_irradiance;
+#if SHADE_PAIR
+layout(location = 1) out vec4 out_irradiance_mu;
+#endif
 
 #if SOFT_SHADOWS
 // Tap i of count on the unit disc: a golden-angle spiral, the same every frame.
@@ -47,10 +61,10 @@ vec2 disc_tap(int i, int count) {
 // comparisons are averaged over a disc that wide. Each tap compares against the
 // receiver's own plane there (its depth slope from the normal), so a tilted
 // receiver does not shadow itself across a wide kernel.
-float soft_visibility(vec3 coord, vec3 n) {
+float soft_visibility(vec3 coord, vec3 n, sampler2D depth_raw, sampler2DShadow shadow_map) {
     vec3 n_light = u_light_basis * n;
     vec2 slope = -n_light.xy / min(n_light.z, -0.1);  // metres of depth per metre across the map
-    float res = float(textureSize(u_depth_raw, 0).x);
+    float res = float(textureSize(depth_raw, 0).x);
     float texel_m = u_map_size_m / res;
     // A blocker at depth d (metres in front of the receiver) shades within d tan a of it.
     float search_m = min(coord.z * u_depth_span_m * u_tan_radius, MAX_SEARCH_SHARE * u_map_size_m);
@@ -59,42 +73,49 @@ float soft_visibility(vec3 coord, vec3 n) {
     for (int i = 0; i < BLOCKER_TAPS; ++i) {
         vec2 offset_m = search_m * disc_tap(i, BLOCKER_TAPS);
         float plane = coord.z + dot(slope, offset_m) / u_depth_span_m;
-        float depth = textureLod(u_depth_raw, coord.xy + offset_m / u_map_size_m, 0.0).r;
+        float depth = textureLod(depth_raw, coord.xy + offset_m / u_map_size_m, 0.0).r;
         if (depth < plane) { blocker_sum += depth; ++blockers; }
     }
-    if (blockers == 0) return texture(u_shadow_map, coord);
+    if (blockers == 0) return texture(shadow_map, coord);
     float distance_m = max(coord.z - blocker_sum / float(blockers), 0.0) * u_depth_span_m;
     float radius_m = distance_m * u_tan_radius;
-    if (radius_m < 0.5 * texel_m) return texture(u_shadow_map, coord);
+    if (radius_m < 0.5 * texel_m) return texture(shadow_map, coord);
     float lit = 0.0;
     for (int i = 0; i < FILTER_TAPS; ++i) {
         vec2 offset_m = radius_m * disc_tap(i, FILTER_TAPS);
         float plane = coord.z + dot(slope, offset_m) / u_depth_span_m;
-        lit += texture(u_shadow_map, vec3(coord.xy + offset_m / u_map_size_m, plane));
+        lit += texture(shadow_map, vec3(coord.xy + offset_m / u_map_size_m, plane));
     }
     return lit / float(FILTER_TAPS);
 }
 
 #endif
 
-float visibility(vec3 pos_world, vec3 n, vec3 towards_light, float cos_in) {
+// Where the receiver's shadow test reads the map (window coordinates); false
+// outside the map, which is unshadowed.
+bool map_coord(vec3 pos_world, vec3 n, vec3 towards_light, float cos_in, out vec3 coord) {
     float offset_m = u_normal_offset_m + u_normal_offset_slope_m * (1.0 - cos_in);
     vec3 lookup = pos_world + n * offset_m + towards_light * u_depth_bias_m;
     vec4 clip = u_light_view_proj * vec4(lookup, 1.0);
     vec3 ndc = clip.xyz / clip.w;
-    if (any(greaterThan(abs(ndc.xy), vec2(1.0)))) return 1.0;   // outside the map: unshadowed
-    vec3 coord = ndc * 0.5 + 0.5;
-#if SOFT_SHADOWS
-    return soft_visibility(coord, n);
-#else
-    return texture(u_shadow_map, coord);
-#endif
+    coord = ndc * 0.5 + 0.5;
+    return !any(greaterThan(abs(ndc.xy), vec2(1.0)));
 }
+
+#if SOFT_SHADOWS
+#define VISIBILITY(inside, coord, n, map, raw) ((inside) ? soft_visibility(coord, n, raw, map) : 1.0)
+#else
+#define VISIBILITY(inside, coord, n, map, raw) ((inside) ? texture(map, coord) : 1.0)
+#endif
 
 void main() {
     ivec2 st = ivec2(gl_FragCoord.xy);
+    out_irradiance = vec4(0.0);
+#if SHADE_PAIR
+    out_irradiance_mu = vec4(0.0);
+#endif
     vec4 pos_id = texelFetch(u_pos_id, st, 0);
-    if (pos_id.w == 0.0) { out_irradiance = vec4(0.0); return; }
+    if (pos_id.w == 0.0) return;
     vec3 p = pos_id.xyz;
     vec3 n = texelFetch(u_normal, st, 0).xyz;
     vec3 e;
@@ -110,6 +131,11 @@ void main() {
         e = u_light_rgb * spot_falloff(travel) / r2;
     }
     float cos_in = dot(n, towards_light);
-    if (cos_in <= 0.0) { out_irradiance = vec4(0.0); return; }
-    out_irradiance = vec4(e * cos_in * visibility(p, n, towards_light, cos_in), 0.0);
+    if (cos_in <= 0.0) return;
+    vec3 coord;
+    bool inside = map_coord(p, n, towards_light, cos_in, coord);
+    out_irradiance = vec4(e * cos_in * VISIBILITY(inside, coord, n, u_shadow_map, u_depth_raw), 0.0);
+#if SHADE_PAIR
+    out_irradiance_mu = vec4(e * cos_in * VISIBILITY(inside, coord, n, u_shadow_map_mu, u_depth_raw_mu), 0.0);
+#endif
 }

@@ -19,18 +19,23 @@ DEPTH_BIAS_TEXELS = 2.0
 class ShadePass(RenderPass):
     name = "shade"
     reads = {"gbuffer": "GBuffer of the receivers", "light": "the light", "view": "its LightView",
-             "shadow_map": "its RSM depth (rho's: O casts; mu's: the real scene alone)"}
-    writes = {"irradiance": "framebuffer of an rgba32f target, added to"}
+             "shadow_map": "its RSM depth (rho's: O casts; mu's: the real scene alone)",
+             "shadow_map_mu": "mu's RSM depth as well, or None: then both at once, rho's into the first "
+                              "target and mu's into the second"}
+    writes = {"irradiance": "framebuffer of an rgba32f target (two with shadow_map_mu), added to"}
     options = {"clear": "clear the target first (the first light)"}
 
     def __init__(self, ctx):
         import moderngl
 
         super().__init__(ctx)
-        # The hard test, and the soft one for a light with an angular radius (its own variant).
-        self.programs = {soft: programs.program(ctx, "shade", ("vert", "frag"), {"SOFT_SHADOWS": int(soft)},
-                                                vertex="fullscreen") for soft in (False, True)}
-        self.vaos = {soft: ctx.vertex_array(prog, []) for soft, prog in self.programs.items()}
+        # The hard test, and the soft one for a light with an angular radius (its own
+        # variant); each with one map, or rho's and mu's at once.
+        self.programs = {(soft, pair): programs.program(ctx, "shade", ("vert", "frag"),
+                                                        {"SOFT_SHADOWS": int(soft), "SHADE_PAIR": int(pair)},
+                                                        vertex="fullscreen")
+                         for soft in (False, True) for pair in (False, True)}
+        self.vaos = {key: ctx.vertex_array(prog, []) for key, prog in self.programs.items()}
         # The shadow map read as depth, not compared (a soft light's blocker search).
         self.raw_depth = ctx.sampler(filter=(moderngl.NEAREST, moderngl.NEAREST), repeat_x=False, repeat_y=False,
                                      compare_func="")
@@ -38,11 +43,17 @@ class ShadePass(RenderPass):
     def make_target(self, size, label: str = "direct_irradiance"):
         return colour_target(self.ctx, size, label)
 
-    def run(self, *, gbuffer, light, view, shadow_map, irradiance, clear: bool) -> None:
+    def make_pair_target(self, rho_tex, mu_tex):
+        """A framebuffer drawing into rho's and mu's direct-irradiance targets at once."""
+        return self.ctx.framebuffer(color_attachments=[rho_tex, mu_tex])
+
+    def run(self, *, gbuffer, light, view, shadow_map, irradiance, clear: bool, shadow_map_mu=None) -> None:
         import moderngl
 
         soft = isinstance(light, DirectionalLight) and light.angular_radius_deg > 0.0
-        ctx, prog = self.ctx, self.programs[soft]
+        pair = shadow_map_mu is not None
+        key = (soft, pair)
+        ctx, prog = self.ctx, self.programs[key]
         irradiance.use()
         irradiance.viewport = (0, 0, *gbuffer.size)
         if clear:
@@ -55,6 +66,9 @@ class ShadePass(RenderPass):
         prog["u_pos_id"].value = 0
         prog["u_normal"].value = 1
         prog["u_shadow_map"].value = 2
+        if pair:
+            shadow_map_mu.use(4)
+            prog["u_shadow_map_mu"].value = 4
         prog["u_light_view_proj"].write(view.view_proj.T.astype("f4").tobytes())
         set_light_uniforms(prog, light)
         # Half a texel along the normal, growing to one and a half towards
@@ -71,10 +85,15 @@ class ShadePass(RenderPass):
             shadow_map.use(3)
             self.raw_depth.use(3)
             prog["u_depth_raw"].value = 3
+            if pair:
+                shadow_map_mu.use(5)
+                self.raw_depth.use(5)
+                prog["u_depth_raw_mu"].value = 5
             prog["u_depth_span_m"].value = float(view.depth_span_m)
             prog["u_map_size_m"].value = float(view.texel_size_m * shadow_map.size[0])
             prog["u_light_basis"].write(view.basis.T.astype("f4").tobytes())  # as rsm.py: rows -> GLSL rows
-        self.vaos[soft].render(moderngl.TRIANGLES, vertices=3)
+        self.vaos[key].render(moderngl.TRIANGLES, vertices=3)
         if soft:
-            self.raw_depth.clear(3)
+            for unit in (3, 5) if pair else (3,):
+                self.raw_depth.clear(unit)
         ctx.disable(moderngl.BLEND)
