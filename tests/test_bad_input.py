@@ -468,7 +468,9 @@ def test_other_settings_out_of_range(cli, tmp_path, key, value):
 @pytest.mark.parametrize("key,value", [("dvct_environment_sources", -1), ("dvct_environment_sources", 17),
                                        ("dvct_environment_sources", 2.5), ("dvct_environment_sources", "four"),
                                        ("dvct_object_opacity", "solid"), ("dvct_cones", 7),
-                                       ("dvct_real_radiance", "camera")])
+                                       ("dvct_real_radiance", "camera"), ("dvct_real_bounces", 3),
+                                       ("dvct_real_bounces", 0), ("dvct_real_bounces", "two"),
+                                       ("dvct_real_bounces", 1.5)])
 def test_dvct_settings_out_of_range(cli, tmp_path, key, value):
     doc = base()
     doc["settings"]["method"] = "dvct"
