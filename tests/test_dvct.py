@@ -306,6 +306,19 @@ def test_a_second_bounce_sends_on_what_the_real_surfaces_gather(ctx):
     assert added[0] > 2 * added[1] and added[0] > 2 * added[2]
 
 
+def test_the_delta_volume_read_after_new_lights_is_the_last_frames(ctx):
+    """The delta's emission volumes are published from the injection atlas when read;
+    new lights rebuild the real scene's emission in that atlas, and the volume read
+    after them is still the last frame's, not the real scene's."""
+    with open_renderer(_tiny(), ctx) as renderer:
+        renderer.render_frame()
+        before = renderer.images().volume_dc
+        renderer.render_frame()
+        renderer.set_lights(renderer.scene.lights)
+        after = renderer.images().volume_dc
+    assert before.any() and np.array_equal(before, after)
+
+
 def test_pixels_the_upsampling_cannot_fill_get_their_own_cones(ctx):
     """The listed pixels (an edge, a thin part of O) get what the full-resolution
     gather gives them, in the gather and in the direct irradiance it is added to."""

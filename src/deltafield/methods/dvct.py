@@ -220,6 +220,7 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         instead, and the modelled VPLs only where the camera does not see
         (:mod:`deltafield.methods.photo_radiance`)."""
         s = self.scene.settings
+        self._published_emission()  # the last frame's delta, before the atlas is taken for the real scene
         if s.dvct_real_radiance == "photo":
             self._inject_photo_radiance()
         else:
