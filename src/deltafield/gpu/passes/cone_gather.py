@@ -148,8 +148,7 @@ class ConeGatherPass(RenderPass):
         prepare(unfilled, samplers)
         targets.direct.bind_to_image(0, read=True, write=True)
         targets.gather.bind_to_image(1, read=False, write=True)
-        targets.unfilled.bind_to_storage_buffer(0)
-        unfilled.run_indirect(targets.unfilled)
+        unfilled.run_indirect(targets.unfilled)  # the list stays bound as storage buffer 0
         self.ctx.memory_barrier()
 
     @staticmethod
