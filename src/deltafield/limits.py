@@ -178,7 +178,7 @@ def gpu_objects(scene) -> dict[str, int]:
     if method == "dvct":
         mips = _mip_cells(n)
         emission = 3 * (3 * cells * SH_CELL_FIELD + 3 * cells * RGBA32F)  # real, delta, object (level 0)
-        extinction = 2 * mips * F32  # real and O, one channel, mipmapped
+        extinction = 2 * cells * F32  # real and O, one channel, level 0 (the packs have the mips)
         packs = (REAL_PACKS + DELTA_PACKS) * mips * RGBA32F  # what the cones read of them, mipmapped
         parts["dvct: emission and extinction volumes, their packs"] = emission + extinction + packs
         env_w, env_h = _environment_texels(scene)

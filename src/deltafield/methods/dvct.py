@@ -39,7 +39,6 @@ from ..gpu.lpv import SHVolumes
 from ..gpu.occlusion import fill_enclosed, object_opacity
 from ..gpu.passes.cone_gather import ConeGatherPass
 from ..gpu.passes.cone_pack import DELTA_PACKS, REAL_PACKS, ConePackPass, make_packs
-from ..gpu.passes.downsample import DownsamplePass, mip_texture
 from ..gpu.passes.publish import PublishPass
 from ..gpu.passes.surfel_light import SurfelLightPass, sample_surfels
 from ..oracle.cones import OBJECT_CELL_OPTICAL_DEPTH, coverage, extinction
@@ -112,6 +111,18 @@ def gather_scale(scene, grid) -> int:
     return int(np.clip(np.floor(cell_px), 1, MAX_GATHER_SCALE))
 
 
+def cell_texture(ctx, label: str, cells: np.ndarray):
+    """One float per cell ((z, y, x) array) as a 3D texture, level 0 only: the packs
+    read it cell by cell and have their own mip chains."""
+    import moderngl
+
+    texture = ctx.texture3d(cells.shape[::-1], 1, np.ascontiguousarray(cells, dtype=np.float32).tobytes(),
+                            dtype="f4")
+    texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+    texture.label = label
+    return texture
+
+
 def environment_texture(ctx, environment, cone_count: int):
     """The environment as the cones see it (black, 1 texel, without one)."""
     import moderngl
@@ -166,7 +177,6 @@ class DVCTRenderer(RSMInjection, DRRenderer):
                              "(background.image); this scene's background is a render of its real scene")
         self.set_up_injection("dvct")
         self.publish_pass = PublishPass.shared(ctx)
-        self.downsample_pass = DownsamplePass.shared(ctx)
         self.gather_pass = ConeGatherPass.shared(ctx)
         n = grid.resolution
         # Extinction (1/m) of the real scene; O's cells, filled inside, as extinction
@@ -177,14 +187,12 @@ class DVCTRenderer(RSMInjection, DRRenderer):
                             if s.dvct_object_opacity == "extinction"
                             else coverage(opacity_object)).astype(np.float32)}
         self.volumes = ConeVolumes(
-            mip_texture(ctx, n, 1, "dvct.sigma_real", np.ascontiguousarray(sigma["real"]).tobytes()),
-            mip_texture(ctx, n, 1, "dvct.sigma_object", np.ascontiguousarray(sigma["object"]).tobytes()),
+            cell_texture(ctx, "dvct.sigma_real", sigma["real"]),
+            cell_texture(ctx, "dvct.sigma_object", sigma["object"]),
             SHVolumes(ctx, n, 1, "dvct.real"),
             SHVolumes(ctx, n, 1, "dvct.delta"),
             SHVolumes(ctx, n, 1, "dvct.object"),
             environment_texture(ctx, self.scene.environment, s.dvct_cones))
-        for texture in (self.volumes.sigma_real, self.volumes.sigma_object):
-            self.downsample_pass.run(texture=texture)
         self.pack_pass = ConePackPass.shared(ctx)
         self.volumes.real_pack = make_packs(ctx, n, REAL_PACKS, "dvct.real_pack")
         self.volumes.delta_pack = make_packs(ctx, n, DELTA_PACKS, "dvct.delta_pack")
