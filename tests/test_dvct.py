@@ -339,6 +339,20 @@ def test_pixels_the_upsampling_cannot_fill_get_their_own_cones(ctx):
                                rtol=1e-4, atol=1e-6)
 
 
+def test_more_unfilled_pixels_than_work_groups_are_all_traced(ctx):
+    """A dispatch may ask for at most MAX_UNFILLED_GROUPS groups; past it each group
+    traces several listed pixels. With one group of 8 allowed, the same gather."""
+    reads = {}
+    for cap in (None, 1):
+        with open_renderer(_tiny(dvct_gather_scale=16), ctx) as renderer:
+            if cap is not None:
+                renderer.gather_pass = ConeGatherPass(ctx, max_unfilled_groups=cap, unfilled_group_size=8)
+            renderer.render_frame()
+            reads[cap] = renderer.read("cone_gather"), len(renderer.gather_targets.unfilled_pixels())
+    assert reads[1][1] > 3 * 8  # each invocation of the one group traces several pixels
+    assert reads[1][1] == reads[None][1] and np.array_equal(reads[None][0], reads[1][0])
+
+
 @pytest.mark.parametrize("option,value", [("--dvct-cones", "7"), ("--dvct-start-cells", "0.1"),
                                           ("--dvct-gather-scale", "3")])
 def test_bad_dvct_settings_are_one_line_errors(tmp_path, capsys, option, value):

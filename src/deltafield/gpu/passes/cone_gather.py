@@ -25,6 +25,10 @@ MAX_CONES = 64  # as common/cones.glsl
 # The unfilled list's header as the upsampling starts: the indirect dispatch's
 # size (0 x 1 x 1 work groups, counted up as pixels are listed) and the count.
 UNFILLED_HEADER = np.array([0, 1, 1, 0], dtype=np.uint32)
+# The most work groups the unfilled pixels' dispatch asks for: the least
+# GL_MAX_COMPUTE_WORK_GROUP_COUNT GL allows (beyond it a group takes several pixels).
+MAX_UNFILLED_GROUPS = 65535
+UNFILLED_GROUP_SIZE = 64  # invocations a work group of that dispatch
 
 
 @dataclass
@@ -81,8 +85,11 @@ class ConeGatherPass(RenderPass):
                "object_opacity": "how O's cells are read: extinction or coverage (settings.dvct_object_opacity)",
                "first_object_id": "the G-buffer ids from here on are O's (its receivers take E_rho)"}
 
-    def __init__(self, ctx):
+    def __init__(self, ctx, max_unfilled_groups: int = MAX_UNFILLED_GROUPS,
+                 unfilled_group_size: int = UNFILLED_GROUP_SIZE):
         super().__init__(ctx)
+        self.max_unfilled_groups = max_unfilled_groups
+        self.unfilled_group_size = unfilled_group_size
         self._variants: dict[str, tuple] = {}
 
     def _programs(self, object_opacity: str) -> tuple:
@@ -90,7 +97,9 @@ class ConeGatherPass(RenderPass):
         gather compute program, unfilled pixels' compute program) reading O's
         cells as ``object_opacity`` ("extinction" | "coverage"), compiled once each."""
         if object_opacity not in self._variants:
-            defines = {"OBJECT_COVERAGE": int(object_opacity == "coverage")}
+            defines = {"OBJECT_COVERAGE": int(object_opacity == "coverage"),
+                       "MAX_UNFILLED_GROUPS": self.max_unfilled_groups,
+                       "UNFILLED_GROUP_SIZE": self.unfilled_group_size}
             gather = programs.program(self.ctx, "cone_gather", ("vert", "frag"), defines, vertex="fullscreen")
             upsample = programs.program(self.ctx, "cone_upsample", ("vert", "frag"), defines, vertex="fullscreen")
             low = programs.program(self.ctx, "cone_gather", ("comp",), defines)

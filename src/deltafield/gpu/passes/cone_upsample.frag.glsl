@@ -13,7 +13,9 @@ uniform sampler2D u_gather;         // reduced resolution
 uniform float u_first_object_id;    // ids from here on are O's (its pixels take E_rho, the others the delta)
 uniform float u_start_cells;        // where cones start, in cells (common/cones.glsl)
 // The pixels left unfilled, for cone_unfilled.comp.glsl; the first three words
-// are its dispatch's size (groups of 64), so they count the groups as they fill.
+// are its dispatch's size (groups of UNFILLED_GROUP_SIZE), so they count the groups as they fill,
+// up to MAX_UNFILLED_GROUPS (a dispatch may not ask for more; the groups then
+// take several pixels each).
 layout(std430, binding = 0) buffer Unfilled {
     uint groups_x, groups_y, groups_z, count;
     uint pixels[];    // x | y << 16
@@ -59,7 +61,8 @@ void main() {
         e = sum / weight;
     } else {
         uint i = atomicAdd(count, 1u);
-        if (i % 64u == 0u) atomicAdd(groups_x, 1u);
+        uint group = uint(UNFILLED_GROUP_SIZE);
+        if (i % group == 0u) atomicMax(groups_x, min(i / group + 1u, uint(MAX_UNFILLED_GROUPS)));
         pixels[i] = uint(st.x) | (uint(st.y) << 16);
     }
     out_irradiance = vec4(e, 0.0);
