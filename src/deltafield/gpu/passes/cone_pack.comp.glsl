@@ -10,9 +10,9 @@
 layout(local_size_x = 4, local_size_y = 4, local_size_z = 4) in;
 
 #if PACK_DELTA
+#include "common/atlas.glsl"
 uniform sampler2D u_delta_r, u_delta_g, u_delta_b;      // atlas triples (gpu/lpv.py: Atlas)
 uniform sampler2D u_object_r, u_object_g, u_object_b;
-uniform ivec2 u_atlas_tiles;
 uniform sampler3D u_sigma_object;
 layout(rgba32f, binding = 0) uniform writeonly image3D u_pack0;
 layout(rgba32f, binding = 1) uniform writeonly image3D u_pack1;
@@ -32,7 +32,7 @@ void main() {
     if (any(greaterThanEqual(cell, imageSize(u_pack0)))) return;
 #if PACK_DELTA
     int n = imageSize(u_pack0).x;
-    ivec2 st = ivec2(cell.z % u_atlas_tiles.x, cell.z / u_atlas_tiles.x) * n + cell.xy;
+    ivec2 st = atlas_texel(cell, n);
     vec3 dr = texelFetch(u_delta_r, st, 0).yzw, dg = texelFetch(u_delta_g, st, 0).yzw;
     vec3 db = texelFetch(u_delta_b, st, 0).yzw;
     vec3 o_r = texelFetch(u_object_r, st, 0).yzw, o_g = texelFetch(u_object_g, st, 0).yzw;

@@ -11,6 +11,7 @@
 // per texel: its VPL (term 0) and its direct light (term 2).
 #include "common/sh.glsl"
 #include "common/volume.glsl"
+#include "common/atlas.glsl"
 
 uniform sampler2D u_rho_pos_id;
 uniform sampler2D u_rho_normal;
@@ -28,7 +29,6 @@ const bool delta_mode = bool(DELTA_MODE);   // the variant (inject.py compiles b
 uniform float u_vpl_offset_cells;
 uniform float u_lookup_offset_cells;
 uniform bool u_direct_rho_term;    // false: only the light that O takes from the real surfaces
-uniform ivec2 u_atlas_tiles;       // tiles along x and y
 uniform ivec2 u_atlas_size;
 
 flat out vec4 v_coef_r;
@@ -94,8 +94,7 @@ void main() {
     vec3 cell_f = floor(volume_cell_coord(point_world));
     if (!volume_contains(cell_f + 0.5)) { discard_point(); return; }
     ivec3 cell = ivec3(cell_f);
-    ivec2 tile = ivec2(cell.z % u_atlas_tiles.x, cell.z / u_atlas_tiles.x);
-    vec2 pixel = vec2(tile * u_lpv_resolution + cell.xy) + 0.5;
+    vec2 pixel = vec2(atlas_texel(cell, u_lpv_resolution)) + 0.5;
     gl_Position = vec4(pixel / vec2(u_atlas_size) * 2.0 - 1.0, 0.0, 1.0);
     gl_PointSize = 1.0;
     v_coef_r = sign_ * rgb.r * lobe;

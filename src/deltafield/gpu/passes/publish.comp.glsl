@@ -1,5 +1,6 @@
 // Accumulated fields (storage buffer) -> 3D textures, for trilinear lookups.
 layout(local_size_x = 4, local_size_y = 4, local_size_z = 4) in;
+#include "common/atlas.glsl"
 
 uniform int u_lpv_resolution;
 uniform int u_volume;
@@ -15,7 +16,6 @@ layout(rgba32f, binding = 2) uniform writeonly image3D u_b;
 uniform bool u_add_unpropagated;
 uniform sampler2D u_all_r, u_all_g, u_all_b;
 uniform sampler2D u_moving_r, u_moving_g, u_moving_b;
-uniform ivec2 u_atlas_tiles;
 
 void main() {
     ivec3 cell = ivec3(gl_GlobalInvocationID);
@@ -24,8 +24,7 @@ void main() {
     int base = ((((cell.z * n + cell.y) * n + cell.x) * u_volume_count) + u_volume) * 3;
     vec4 r = accum[base], g = accum[base + 1], b = accum[base + 2];
     if (u_add_unpropagated) {
-        ivec2 tile = ivec2(cell.z % u_atlas_tiles.x, cell.z / u_atlas_tiles.x);
-        ivec2 st = tile * u_lpv_resolution + cell.xy;
+        ivec2 st = atlas_texel(cell, u_lpv_resolution);
         r += texelFetch(u_all_r, st, 0) - texelFetch(u_moving_r, st, 0);
         g += texelFetch(u_all_g, st, 0) - texelFetch(u_moving_g, st, 0);
         b += texelFetch(u_all_b, st, 0) - texelFetch(u_moving_b, st, 0);
