@@ -13,10 +13,7 @@ layout(rgba32f, binding = 0) uniform image2D u_irradiance;
 layout(rgba32f, binding = 1) uniform image2D u_gather;
 // The list, as cone_upsample.frag.glsl wrote it; its first three words are this
 // dispatch's size.
-layout(std430, binding = 0) readonly buffer Unfilled {
-    uint groups_x, groups_y, groups_z, count;
-    uint pixels[];    // x | y << 16
-};
+#include "common/unfilled_list.glsl"
 
 void main() {
     // One pixel an invocation, or several where the list outgrew MAX_UNFILLED_GROUPS groups.

@@ -12,14 +12,8 @@ uniform sampler2D u_normal;
 uniform sampler2D u_gather;         // reduced resolution
 uniform float u_first_object_id;    // ids from here on are O's (its pixels take E_rho, the others the delta)
 uniform float u_start_cells;        // where cones start, in cells (common/cones.glsl)
-// The pixels left unfilled, for cone_unfilled.comp.glsl; the first three words
-// are its dispatch's size (groups of UNFILLED_GROUP_SIZE), so they count the groups as they fill,
-// up to MAX_UNFILLED_GROUPS (a dispatch may not ask for more; the groups then
-// take several pixels each).
-layout(std430, binding = 0) buffer Unfilled {
-    uint groups_x, groups_y, groups_z, count;
-    uint pixels[];    // x | y << 16
-};
+// The pixels left unfilled, for cone_unfilled.comp.glsl.
+#include "common/unfilled_list.glsl"
 
 layout(location = 0) out vec4 out_irradiance;
 layout(location = 1) out vec4 out_gather;
