@@ -84,6 +84,25 @@ def test_an_emitting_plane_gives_its_form_factors_irradiance(distance_cells):
     assert e_rho[0] == pytest.approx(want, rel=0.45)
 
 
+@pytest.mark.parametrize("distance_cells", [10, 12, 16, 24])
+def test_a_receiver_outside_the_volume_gets_an_emitters_light(distance_cells):
+    """A receiver outside the volume (2 to 16 cells beyond its face), facing one
+    VPL at its centre: its cones start where they enter the volume, and the
+    irradiance is the point's Phi / (pi r^2) within what the cones give inside
+    (measured, 32 cones: 1.45 / 1.25 / 0.91 / 1.05 of it at 10 / 12 / 16 / 24
+    cells; 1.36 and 1.48 at 3 and 6 cells inside). Turned away, exactly none."""
+    n = 16
+    own = np.zeros((n, n, n, 3, 4))
+    own[8, 8, 8] = sh.vpl_coeffs(np.ones(3), np.array([0.0, 0.0, -1.0]))
+    vol = _empty_volumes(n, emission_object=own)
+    x = (np.array([8, 8, 8]) + 0.5) * CELL - np.array([0.0, 0.0, distance_cells * CELL])
+    e_rho, e_mu = cones.gather(x, np.array([0.0, 0.0, 1.0]), 32, vol, np.zeros(3), CELL, 2.0)
+    assert not e_mu.any()
+    assert 0.85 < e_rho[0] * np.pi * (distance_cells * CELL) ** 2 < 1.5
+    e_rho, e_mu = cones.gather(x, np.array([0.0, 0.0, -1.0]), 32, vol, np.zeros(3), CELL, 2.0)
+    assert not e_rho.any() and not e_mu.any()
+
+
 def test_an_occluder_in_rho_blocks_the_real_light_behind_it():
     """A real emitting plane, and O's wall (coverage 1/2) between it and the
     receiver: rho gets what the wall lets through. A slab lets exp(-ln 2 / cos)
@@ -192,40 +211,45 @@ def test_cone_gather_matches_the_oracle(ctx, object_opacity):
     sky = rng.uniform(0.0, 0.3, (4, 8, 3))
     sky[1, 2] = (4.0, 3.0, 2.0)
     volumes = _gpu_volumes(ctx, vol, sky)
-    # A 4 x 2 G-buffer of receivers: random points and normals, the last row on O.
-    size = (4, 2)
-    points = ORIGIN + rng.uniform(1.5, n - 1.5, (2, 4, 3)) * CELL
-    normals = rng.normal(size=(2, 4, 3))
+    # A 4 x 3 G-buffer of receivers: random points and normals, the middle row on
+    # O; the last row real receivers outside the volume (2 to 6 cells out on x),
+    # turned towards it, whose cones start where they enter it.
+    size = (4, 3)
+    points = ORIGIN + rng.uniform(1.5, n - 1.5, (3, 4, 3)) * CELL
+    points[2, :, 0] = ORIGIN[0] + np.array([-2.0, -6.0, n + 2.0, n + 6.0]) * CELL
+    normals = rng.normal(size=(3, 4, 3))
+    normals[2, :, 0] = 2.0 * np.sign(ORIGIN[0] + 0.5 * n * CELL - points[2, :, 0])
     normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
     gpass = GBufferPass(ctx)
     gbuffer = gpass.make_targets(size, "test")
-    is_object = np.zeros((2, 4, 1))
+    is_object = np.zeros((3, 4, 1))
     is_object[1] = 1.0
     # ids: 1 on the real receivers, 2 (the first of O's) on O's
     gbuffer.pos_id.write(np.concatenate([points, 1.0 + is_object], -1).astype("f4").tobytes())
-    gbuffer.normal.write(np.concatenate([normals, np.zeros((2, 4, 1))], -1).astype("f4").tobytes())
-    gbuffer.albedo.write(np.concatenate([np.ones((2, 4, 3)), is_object], -1).astype("f4").tobytes())
+    gbuffer.normal.write(np.concatenate([normals, np.zeros((3, 4, 1))], -1).astype("f4").tobytes())
+    gbuffer.albedo.write(np.concatenate([np.ones((3, 4, 3)), is_object], -1).astype("f4").tobytes())
     direct = ctx.texture(size, 4, dtype="f4")
     gather = ConeGatherPass(ctx)
     targets = gather.make_targets(size, direct, 1)
     targets.into_direct.clear(0.0, 0.0, 0.0, 0.0)
     grid = LPVGrid(ORIGIN, CELL, n)
-    for count in (9, 64):
+    # 6 cones reach footprints wider than the coarsest level's cell.
+    for count in (6, 9, 64):
         targets.into_direct.clear(0.0, 0.0, 0.0, 0.0)
         gather.run(gbuffer=gbuffer, grid=grid, volumes=volumes, targets=targets, cone_count=count, start_cells=1.0,
                    object_opacity=object_opacity, first_object_id=2)
-        got = np.frombuffer(targets.gather.read(), np.float32).reshape(2, 4, 4)[..., :3]
-        want = np.zeros((2, 4, 3))
-        for j in range(2):
+        got = np.frombuffer(targets.gather.read(), np.float32).reshape(3, 4, 4)[..., :3]
+        want = np.zeros((3, 4, 3))
+        for j in range(3):
             for i in range(4):
                 e_rho, e_mu = cones.gather(points[j, i], normals[j, i], count, vol, ORIGIN, CELL, 1.0,
                                            receiver_is_object=bool(is_object[j, i, 0]),
                                            object_opacity=object_opacity, environment=sky)
                 want[j, i] = e_rho if is_object[j, i, 0] else e_rho - e_mu
-        assert np.abs(want).max() > 0
+        assert np.abs(want).max() > 0 and np.abs(want[2]).min() > 0  # the outside receivers see the volume
         assert np.abs(got - want).max() < 1e-4 * np.abs(want).max()
         # The direct-irradiance target got the same, added.
-        assert np.allclose(np.frombuffer(direct.read(), np.float32).reshape(2, 4, 4)[..., :3], got)
+        assert np.allclose(np.frombuffer(direct.read(), np.float32).reshape(3, 4, 4)[..., :3], got)
 
 
 TINY = Settings(method="dvct", lpv_resolution=16, rsm_resolution=128, dvct_gather_scale=1)
@@ -245,6 +269,20 @@ def test_without_object_the_delta_is_exactly_zero(ctx):
         assert not renderer.read("cone_gather").any()
     assert np.array_equal(images.composite, images.background)
     assert np.array_equal(images.delta_only, images.background)
+
+
+def test_real_surfaces_outside_the_volume_get_the_delta_it_holds(ctx):
+    """The table beyond the volume's box takes the sphere's delta through the cones
+    that enter the box (before, their march ended at once: no delta there)."""
+    with open_renderer(_tiny(dvct_gather_scale=4), ctx) as renderer:
+        renderer.render_frame()
+        gather = renderer.read("cone_gather")
+        pos_id = renderer.read("gbuffer.pos_id")
+        grid = renderer.grid
+    cell = (pos_id[..., :3] - grid.origin_world) / grid.cell_size_m
+    outside = (pos_id[..., 3] == 1) & np.any((cell < 0) | (cell >= grid.resolution), axis=-1)
+    assert outside.sum() > 100
+    assert np.count_nonzero(np.abs(gather[outside]).max(axis=-1) > 0) > 0.5 * outside.sum()
 
 
 def test_the_sphere_tints_the_table_and_its_shadow_removes_bounce(ctx):

@@ -32,7 +32,8 @@ instead of two; docs/radiometry.md.) Along it
     L += T_O * I(c(p), -d) / s^3 * dt,   T_real *= exp(-sigma_real(p) dt),
     T_O *= 1 - coverage_O(p)  (or exp(-sigma_O(p) dt), dvct_object_opacity),
 
-starting ``start_cells`` cells from x and ending where the cone leaves the
+starting ``start_cells`` cells from x (or, from a receiver outside the volume,
+where the cone enters it: :func:`box_entry`) and ending where the cone leaves the
 volume or T_real < T_MIN: at the first real surface, whose emission counts in
 full. The real extinction does not dim the real emission before it, because a
 voxelized surface's emission and its extinction share cells and the filtering
@@ -70,6 +71,9 @@ MAX_CELL_OPTICAL_DEPTH = 8.0
 # cells, so 2 still leaves under 2 % through 2 cells.
 OBJECT_CELL_OPTICAL_DEPTH = 2.0
 CONE_COUNTS = (6, 9, 16, 32, 64)
+# A cone from a receiver outside the volume starts this far (cells) past where it
+# enters, so that its first sample is inside.
+ENTRY_CELLS = 1e-3
 
 
 def cone_set(count: int) -> tuple[np.ndarray, np.ndarray, float]:
@@ -190,33 +194,51 @@ def trace_pair(origin_world, direction, omega: float, volumes: dict, origin_grid
     object``) rho's extinction leaves O out: a cone starting on O would
     otherwise be blocked by O's own cells at once."""
     n = volumes["sigma_real"][0].shape[0]
+    top_lod = float(len(volumes["sigma_real"]) - 1)
     s = cell_size_m
     d = np.asarray(direction, dtype=np.float64)
     toward = -d  # the light travels from the cell towards the receiver
     rho, mu = np.zeros(3), np.zeros(3)
     t_real, t_object = 1.0, 1.0
-    t = start_cells * s
+    origin_cell = (np.asarray(origin_world, dtype=np.float64) - origin_grid) / s
+    t_in, t_out = box_entry(origin_cell, d, n)
+    # A receiver outside the volume starts where its cone enters it (or not at all).
+    t = max(start_cells, t_in + ENTRY_CELLS) * s if t_in < t_out else np.inf
     sqrt_omega = np.sqrt(omega)
     while t_real >= T_MIN:
-        p = np.asarray(origin_world, dtype=np.float64) + t * d
-        cell = (p - origin_grid) / s
-        if np.any(cell < 0.0) or np.any(cell >= n):
+        cell = origin_cell + t / s * d
+        if not np.all(np.isfinite(cell)) or np.any(cell < 0.0) or np.any(cell >= n):
             break
-        lod = cone_level(t * sqrt_omega, s)
+        lod, share = cone_level(t * sqrt_omega, s), 1.0
+        if lod > top_lod:
+            # A footprint wider than the coarsest level's cell: that cell is a
+            # share of it (what it emits spreads, what it closes shrinks, by it).
+            lod, share = top_lod, 4.0 ** (top_lod - lod)
         dt = s * 2.0 ** lod
         real = sample(volumes["emission_real"], cell, lod)  # (3, 4)
         delta = sample(volumes["emission_delta"], cell, lod)
         own = sample(volumes["emission_object"], cell, lod)
-        sigma_real = float(sample(volumes["sigma_real"], cell, lod))
-        sigma_object = 0.0 if receiver_is_object else float(sample(volumes["sigma_object"], cell, lod))
+        sigma_real = share * float(sample(volumes["sigma_real"], cell, lod))
+        sigma_object = 0.0 if receiver_is_object else share * float(sample(volumes["sigma_object"], cell, lod))
         # The real emission is not dimmed by the real extinction (module doc).
-        rho = rho + (t_object * lobe_intensity(real + delta, toward) + lobe_intensity(own, toward)) / s ** 3 * dt
-        mu = mu + lobe_intensity(real, toward) / s ** 3 * dt
+        rho = rho + share * (t_object * lobe_intensity(real + delta, toward) + lobe_intensity(own, toward)) \
+            / s ** 3 * dt
+        mu = mu + share * lobe_intensity(real, toward) / s ** 3 * dt
         t_real *= np.exp(-sigma_real * dt)
         t_object *= (1.0 - sigma_object) if object_opacity == "coverage" else np.exp(-sigma_object * dt)
         t += dt
     sky = environment_lookup(environment, d)
     return rho + t_real * t_object * sky, mu + t_real * sky
+
+
+def box_entry(origin_cell: np.ndarray, d: np.ndarray, n: int) -> tuple[float, float]:
+    """(t_in, t_out) in cells where the ray origin_cell + t d crosses the volume's
+    box [0, n)^3 (slabs; t_in > t_out: it misses). Components of d nearer zero
+    than 1e-12 are taken as that small, as the shader does."""
+    d_safe = np.where(np.abs(d) < 1e-12, np.where(d < 0.0, -1e-12, 1e-12), d)
+    a = (0.0 - origin_cell) / d_safe
+    b = (float(n) - origin_cell) / d_safe
+    return float(np.max(np.minimum(a, b))), float(np.min(np.maximum(a, b)))
 
 
 def lobe_intensity(coeffs: np.ndarray, toward: np.ndarray) -> np.ndarray:

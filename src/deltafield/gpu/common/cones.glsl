@@ -28,6 +28,20 @@ uniform vec4 u_cones[MAX_CONES];    // local direction (about +z), weight
 uniform float u_cone_solid_angle;
 uniform float u_start_cells;
 
+// A cone from a receiver outside the volume starts this far (cells) past where it
+// enters, so that its first sample is inside (oracle/cones.py: ENTRY_CELLS).
+const float ENTRY_CELLS = 1e-3;
+
+// (t_in, t_out) in cells where the ray o + t d crosses the volume's box [0, n)^3
+// (oracle/cones.py: box_entry); t_in > t_out where it misses.
+vec2 box_entry(vec3 o, vec3 d, float n) {
+    vec3 d_safe = mix(d, mix(vec3(1e-12), vec3(-1e-12), lessThan(d, vec3(0.0))), lessThan(abs(d), vec3(1e-12)));
+    vec3 a = -o / d_safe;
+    vec3 b = (vec3(n) - o) / d_safe;
+    vec3 lo = min(a, b), hi = max(a, b);
+    return vec2(max(max(lo.x, lo.y), lo.z), min(min(hi.x, hi.y), hi.z));
+}
+
 mat3 tangent_frame(vec3 n) {
     vec3 helper = abs(n.y) < 0.9 ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0);
     vec3 t = normalize(cross(helper, n));
@@ -60,6 +74,8 @@ void cone_trace_pair(vec3 x, vec3 n, bool object_receiver, out vec3 e_rho, out v
     float n_cells = float(u_lpv_resolution);
     float inv_volume = 1.0 / (s * s * s);
     float sqrt_omega = sqrt(u_cone_solid_angle);
+    float top_lod = float(textureQueryLevels(u_real_pack0) - 1);
+    vec3 origin_cell = volume_cell_coord(x);
     mat3 frame = tangent_frame(n);
     e_rho = vec3(0.0);
     e_mu = vec3(0.0);
@@ -70,29 +86,35 @@ void cone_trace_pair(vec3 x, vec3 n, bool object_receiver, out vec3 e_rho, out v
         // The real scene's transmittance (both traces) and O's (rho's): the cone
         // ends at the first real surface, where t_real falls below T_MIN.
         float t_real = 1.0, t_object = 1.0;
-        float t = u_start_cells * s;
+        // A receiver outside the volume starts where its cone enters it (or not at all).
+        vec2 span = box_entry(origin_cell, d, n_cells);
+        float t = span.x < span.y ? max(u_start_cells, span.x + ENTRY_CELLS) * s : 1e30;
         while (t_real >= T_MIN) {
-            vec3 cell = volume_cell_coord(x + t * d);
+            vec3 cell = origin_cell + (t / s) * d;
             if (any(lessThan(cell, vec3(0.0))) || any(greaterThanEqual(cell, vec3(n_cells)))) break;
             // The whole mip level nearest the footprint, and a step of its cell
-            // (oracle/cones.py: cone_level).
+            // (oracle/cones.py: cone_level). Past the coarsest level its cell is
+            // a share of the footprint: what it emits spreads, what it closes
+            // shrinks, by that share.
             float lod = floor(log2(max(t * sqrt_omega, s) / s) + 0.5);
+            float share = 1.0;
+            if (lod > top_lod) { share = exp2(2.0 * (top_lod - lod)); lod = top_lod; }
             float dt = s * exp2(lod);
             vec3 uvw = cell / n_cells;
             vec4 r0 = textureLod(u_real_pack0, uvw, lod);
-            float sigma_real = r0.w;
+            float sigma_real = share * r0.w;
 #if CONE_EMISSION
-            vec3 real = lobe(r0.xyz, textureLod(u_real_pack1, uvw, lod).xyz, textureLod(u_real_pack2, uvw, lod).xyz,
-                             toward);
+            vec3 real = share * lobe(r0.xyz, textureLod(u_real_pack1, uvw, lod).xyz,
+                                     textureLod(u_real_pack2, uvw, lod).xyz, toward);
             vec4 p0 = textureLod(u_delta_pack0, uvw, lod), p1 = textureLod(u_delta_pack1, uvw, lod);
             vec4 p2 = textureLod(u_delta_pack2, uvw, lod), p3 = textureLod(u_delta_pack3, uvw, lod);
             vec4 p4 = textureLod(u_delta_pack4, uvw, lod);
-            vec3 delta = lobe(p0.xyz, vec3(p0.w, p1.xy), vec3(p1.zw, p2.x), toward);
-            vec3 own = lobe(p2.yzw, p3.xyz, vec3(p3.w, p4.xy), toward);
-            float sigma_object = object_receiver ? 0.0 : p4.z;
+            vec3 delta = share * lobe(p0.xyz, vec3(p0.w, p1.xy), vec3(p1.zw, p2.x), toward);
+            vec3 own = share * lobe(p2.yzw, p3.xyz, vec3(p3.w, p4.xy), toward);
+            float sigma_object = object_receiver ? 0.0 : share * p4.z;
 #else
             vec3 real = vec3(0.0), delta = vec3(0.0), own = vec3(0.0);
-            float sigma_object = object_receiver ? 0.0 : textureLod(u_delta_pack4, uvw, lod).z;
+            float sigma_object = object_receiver ? 0.0 : share * textureLod(u_delta_pack4, uvw, lod).z;
 #endif
             // Real light counts in full up to the surface that ends the cone: a
             // voxelized surface's emission shares its cells with its extinction,

@@ -149,7 +149,6 @@ class ConeGatherPass(RenderPass):
         prepare(up, geometry | {"u_gather": targets.low}, traces=False)
         on_grid(up)
         grid.set_uniforms(up)
-        up["u_start_cells"].value = float(start_cells)
         targets.unfilled.write(UNFILLED_HEADER.tobytes())
         targets.unfilled.bind_to_storage_buffer(0)
         self._draw(targets.into_direct, gbuffer.size, up_vao, blend=True)

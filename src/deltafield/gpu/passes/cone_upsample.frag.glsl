@@ -11,7 +11,6 @@ uniform sampler2D u_pos_id;
 uniform sampler2D u_normal;
 uniform sampler2D u_gather;         // reduced resolution
 uniform float u_first_object_id;    // ids from here on are O's (its pixels take E_rho, the others the delta)
-uniform float u_start_cells;        // where cones start, in cells (common/cones.glsl)
 // The pixels left unfilled, for cone_unfilled.comp.glsl.
 #include "common/unfilled_list.glsl"
 
@@ -23,13 +22,13 @@ void main() {
     vec4 pos_id = texelFetch(u_pos_id, st, 0);
     if (pos_id.w == 0.0) { out_irradiance = vec4(0.0); out_gather = vec4(0.0); return; }
     bool object_px = pos_id.w >= u_first_object_id;
-    // A real receiver farther from the volume than where its cones start has
-    // every cone's first step outside it, where the march ends: its delta is
-    // exactly zero (common/cones.glsl), with no need to look at its neighbours.
-    vec3 cell = volume_cell_coord(pos_id.xyz);
-    vec3 outside = max(max(-cell, cell - float(u_lpv_resolution)), vec3(0.0));
-    if (!object_px && length(outside) > u_start_cells) { out_irradiance = vec4(0.0); out_gather = vec4(0.0); return; }
     vec3 n = texelFetch(u_normal, st, 0).xyz;
+    // A real receiver that has the whole volume behind its plane: no cone (each
+    // leaves within the hemisphere) enters it, so its delta is exactly zero
+    // (common/cones.glsl), with no need to look at its neighbours.
+    vec3 cell = volume_cell_coord(pos_id.xyz);
+    vec3 far_corner = mix(vec3(0.0), vec3(float(u_lpv_resolution)), greaterThan(n, vec3(0.0)));
+    if (!object_px && dot(n, far_corner - cell) <= 0.0) { out_irradiance = vec4(0.0); out_gather = vec4(0.0); return; }
     ivec2 gather_size = textureSize(u_gather, 0);
     vec2 q = (vec2(st) + 0.5) / float(u_scale) - 0.5;
     ivec2 q0 = ivec2(floor(q));
