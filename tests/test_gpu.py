@@ -128,11 +128,14 @@ def _volume_from_atlas(ctx, atlas, textures):
     return vol
 
 
-def _inject_delta(ctx, atlas, grid, rho, mu, settings):
-    """The delta injection of one RSM pair, as the DLPV runs it: compaction, then injection."""
+def _inject_delta(ctx, atlas, grid, rho, mu, settings, first_object_id=None):
+    """The delta injection of one RSM pair, as the DLPV (or, with ``first_object_id``,
+    dvct) runs it: compaction, then injection."""
     texel_list = CompactPass(ctx).make_list(rho.resolution, "test")
-    CompactPass(ctx).run(rsm_rho=rho, rsm_mu=mu, texel_list=texel_list)
-    InjectPass(ctx).run(rsm_rho=rho, rsm_mu=mu, texel_list=texel_list, grid=grid, settings=settings, atlas=atlas)
+    CompactPass(ctx).run(rsm_rho=rho, rsm_mu=mu, texel_list=texel_list,
+                         points_per_texel=InjectPass.points_per_texel(first_object_id))
+    InjectPass(ctx).run(rsm_rho=rho, rsm_mu=mu, texel_list=texel_list, grid=grid, settings=settings, atlas=atlas,
+                        first_object_id=first_object_id)
 
 
 def _propagate(ctx, vol, steps, **options):
@@ -165,6 +168,34 @@ def test_delta_injection_matches_oracle(ctx, mode):
     assert np.abs(want_all).max() > 0 and np.abs(want_ind).max() > 0
     assert _rel(got_all, want_all) < 1e-4
     assert _rel(got_ind, want_ind) < 1e-4
+
+
+def test_split_injection_puts_os_own_vpls_apart_from_the_rest(ctx):
+    """dvct's injection (two points a texel, VPLs only): rho's texels on O in the
+    first triple alone, every other VPL (+ and -) in the second alone; together
+    the DLPV's VPLs (its indirect triple), and O's part those of O's texels."""
+    rng = np.random.default_rng(11)
+    n_side = 16
+    ids_rho = rng.integers(0, 3, n_side * n_side).astype(float)  # id 2: O
+    ids_mu = np.where(rng.uniform(size=ids_rho.shape) < 0.5, ids_rho, rng.integers(0, 2, ids_rho.shape))
+    ids_mu = np.where(ids_mu == 2, 1, ids_mu).astype(float)  # O is not in mu
+    rho_tex, rho = _random_rsm(ctx, rng, n_side, ids_rho)
+    mu_tex, mu = _random_rsm(ctx, rng, n_side, ids_mu)
+    settings = Settings(lpv_resolution=RES, vpl_offset_cells=0.0, lookup_offset_cells=0.0)
+    grid = LPVGrid(ORIGIN, CELL, RES)
+    split, whole = Atlas.make(ctx, RES, "test.split"), Atlas.make(ctx, RES, "test.whole")
+    split.clear()
+    whole.clear()
+    _inject_delta(ctx, split, grid, rho_tex, mu_tex, settings, first_object_id=2.0)
+    _inject_delta(ctx, whole, grid, rho_tex, mu_tex, settings)
+    own = _volume_from_atlas(ctx, split, split.everything).read_injected()
+    rest = _volume_from_atlas(ctx, split, split.indirect).read_injected()
+    vpls = _volume_from_atlas(ctx, whole, whole.indirect).read_injected()
+    assert np.abs(own).max() > 0 and np.abs(rest).max() > 0
+    assert _rel(own + rest, vpls) < 1e-4
+    on_o = dict(rho, id=np.where(rho["id"] == 2.0, 2.0, 0.0))  # O's texels alone, against nothing
+    want_own = lpv.inject_rsm_pair(RES, ORIGIN, CELL, on_o, dict(on_o, id=np.zeros_like(on_o["id"])), settings)[1]
+    assert _rel(own, want_own) < 1e-4
 
 
 def test_injection_offsets_move_points_by_cells(ctx):

@@ -48,7 +48,8 @@ class RSMInjection:
         rsm_rho = self.rsm_rho if rsm_rho is None else rsm_rho
         rsm_mu = self.rsm_mu if rsm_mu is None else rsm_mu
         with stage("inject"):
-            self.compact_pass.run(rsm_rho=rsm_rho, rsm_mu=rsm_mu, texel_list=self.texel_list)
+            self.compact_pass.run(rsm_rho=rsm_rho, rsm_mu=rsm_mu, texel_list=self.texel_list,
+                                  points_per_texel=self.inject_pass.points_per_texel(first_object_id))
             self.inject_pass.run(rsm_rho=rsm_rho, rsm_mu=rsm_mu, texel_list=self.texel_list,
                                  grid=self.grid, settings=self.scene.settings, atlas=self.atlas,
                                  first_object_id=first_object_id)

@@ -4,7 +4,7 @@
 // follows sums in the same order.
 //   stage 0: one invocation per row counts its differing texels
 //   stage 1: one invocation scans the row counts into offsets and writes the
-//            indirect draw command (4 points per texel)
+//            indirect draw command (u_points_per_texel points a texel)
 //   stage 2: one invocation per row writes its texels' indices at its offset
 layout(local_size_x = 64) in;
 
@@ -12,6 +12,7 @@ uniform sampler2D u_rho_pos_id;
 uniform sampler2D u_mu_pos_id;
 uniform int u_rsm_resolution;
 uniform int u_stage;
+uniform uint u_points_per_texel;   // the injection's (inject.py: InjectPass)
 
 layout(std430, binding = 0) buffer RowCounts { uint row_count[]; };
 layout(std430, binding = 1) buffer RowOffsets { uint row_offset[]; };
@@ -31,7 +32,7 @@ void main() {
             row_offset[r] = total;
             total += row_count[r];
         }
-        draw_count = 4u * total;
+        draw_count = u_points_per_texel * total;
         draw_instances = 1u;
         draw_first = 0u;
         draw_base_instance = 0u;

@@ -1,6 +1,6 @@
 """Compaction: the list of RSM texels whose object id differs between rho and
 mu, in texel order every run (only those inject anything: identical texels
-cancel exactly), and the indirect draw command for the injection (4 points a
+cancel exactly), and the indirect draw command for the injection (its points a
 texel)."""
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ class CompactPass(RenderPass):
     name = "compact"
     reads = {"rsm_rho": "RSMTargets of the real scene with O", "rsm_mu": "RSMTargets of the real scene alone"}
     writes = {"texel_list": "TexelList of rsm_rho's resolution"}
+    options = {"points_per_texel": "points the injection draws a listed texel (InjectPass.points_per_texel)"}
 
     def __init__(self, ctx):
         super().__init__(ctx)
@@ -40,8 +41,9 @@ class CompactPass(RenderPass):
             getattr(texel_list, field).label = f"{label}.{field}"
         return texel_list
 
-    def run(self, *, rsm_rho, rsm_mu, texel_list: TexelList) -> None:
+    def run(self, *, rsm_rho, rsm_mu, texel_list: TexelList, points_per_texel: int) -> None:
         prog = self.prog
+        prog["u_points_per_texel"].value = int(points_per_texel)
         for binding, buf in enumerate((texel_list.row_counts, texel_list.row_offsets, texel_list.draw_command,
                                        texel_list.texels)):
             buf.bind_to_storage_buffer(binding)

@@ -60,9 +60,9 @@ class _Injection:
 
 class InjectPass(RenderPass):
     """The delta: a compacted RSM pair, four points a texel. With
-    ``first_object_id`` (dvct) VPLs only, split: O's own (rho's texels on O,
-    ids from ``first_object_id``) into the atlas's first triple alone, every
-    other VPL into the second alone."""
+    ``first_object_id`` (dvct) VPLs only, two points a texel, split: O's own
+    (rho's texels on O, ids from ``first_object_id``) into the atlas's first
+    triple alone, every other VPL into the second alone."""
 
     name = "inject"
     reads = {"rsm_rho": "RSMTargets of the real scene with O", "rsm_mu": "RSMTargets of the real scene alone",
@@ -74,6 +74,12 @@ class InjectPass(RenderPass):
     def __init__(self, ctx):
         super().__init__(ctx)
         self.injections = {split: _Injection(ctx, delta=True, object_split=split) for split in (False, True)}
+
+    @staticmethod
+    def points_per_texel(first_object_id: float | None) -> int:
+        """The points drawn a listed texel (inject.vert.glsl): rho's and mu's VPL and
+        direct terms, or (split) their VPLs alone."""
+        return 4 if first_object_id is None else 2
 
     def run(self, *, rsm_rho, rsm_mu, texel_list, grid: LPVGrid, settings, atlas: Atlas,
             first_object_id: float | None = None) -> None:

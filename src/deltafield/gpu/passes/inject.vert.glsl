@@ -4,6 +4,7 @@
 //
 // Delta mode (two-step injection), 4 points per texel index:
 //   0: rho indirect (+)   1: mu indirect (-)   2: rho direct (+)   3: mu direct (-)
+// (OBJECT_SPLIT, VPLs only: the first 2.)
 // A texel whose object id is the same in rho and mu injects identical light
 // twice with opposite signs: it is skipped, which is exact. compact.comp.glsl
 // lists the others, so the cost follows O's footprint, not the RSM's size.
@@ -51,9 +52,11 @@ void discard_point() {
     v_direct = 0.0;
 }
 
+const int DELTA_POINTS = OBJECT_SPLIT != 0 ? 2 : 4;   // inject.py: InjectPass.points_per_texel
+
 void main() {
-    int texel = delta_mode ? int(texel_index[gl_VertexID / 4]) : gl_VertexID / 2;
-    int term = delta_mode ? gl_VertexID % 4 : 2 * (gl_VertexID % 2);
+    int texel = delta_mode ? int(texel_index[gl_VertexID / DELTA_POINTS]) : gl_VertexID / 2;
+    int term = delta_mode ? gl_VertexID % DELTA_POINTS : 2 * (gl_VertexID % 2);
     ivec2 st = ivec2(texel % u_rsm_resolution, texel / u_rsm_resolution);
 
     bool from_mu = (term == 1 || term == 3);

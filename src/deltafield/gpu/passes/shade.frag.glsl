@@ -61,11 +61,15 @@ vec2 disc_tap(int i, int count) {
 // comparisons are averaged over a disc that wide. Each tap compares against the
 // receiver's own plane there (its depth slope from the normal), so a tilted
 // receiver does not shadow itself across a wide kernel.
-float soft_visibility(vec3 coord, vec3 n, sampler2D depth_raw, sampler2DShadow shadow_map) {
+
+// The receiver's depth slope across the map (metres of depth per metre), from its normal.
+vec2 depth_slope(vec3 n) {
     vec3 n_light = u_light_basis * n;
-    vec2 slope = -n_light.xy / min(n_light.z, -0.1);  // metres of depth per metre across the map
-    float res = float(textureSize(depth_raw, 0).x);
-    float texel_m = u_map_size_m / res;
+    return -n_light.xy / min(n_light.z, -0.1);
+}
+
+// The blockers' (count, summed window depth) over the disc of map that can hold them.
+vec2 blocker_search(vec3 coord, vec2 slope, sampler2D depth_raw) {
     // A blocker at depth d (metres in front of the receiver) shades within d tan a of it.
     float search_m = min(coord.z * u_depth_span_m * u_tan_radius, MAX_SEARCH_SHARE * u_map_size_m);
     float blocker_sum = 0.0;
@@ -76,8 +80,15 @@ float soft_visibility(vec3 coord, vec3 n, sampler2D depth_raw, sampler2DShadow s
         float depth = textureLod(depth_raw, coord.xy + offset_m / u_map_size_m, 0.0).r;
         if (depth < plane) { blocker_sum += depth; ++blockers; }
     }
-    if (blockers == 0) return texture(shadow_map, coord);
-    float distance_m = max(coord.z - blocker_sum / float(blockers), 0.0) * u_depth_span_m;
+    return vec2(float(blockers), blocker_sum);
+}
+
+// The comparisons averaged over the penumbra the blockers (count, depth sum) set.
+float filtered_visibility(vec3 coord, vec2 slope, vec2 blockers_found, sampler2DShadow shadow_map) {
+    float blockers = blockers_found.x, blocker_sum = blockers_found.y;
+    float texel_m = u_map_size_m / float(textureSize(shadow_map, 0).x);
+    if (blockers == 0.0) return texture(shadow_map, coord);
+    float distance_m = max(coord.z - blocker_sum / blockers, 0.0) * u_depth_span_m;
     float radius_m = distance_m * u_tan_radius;
     if (radius_m < 0.5 * texel_m) return texture(shadow_map, coord);
     float lit = 0.0;
@@ -87,6 +98,11 @@ float soft_visibility(vec3 coord, vec3 n, sampler2D depth_raw, sampler2DShadow s
         lit += texture(shadow_map, vec3(coord.xy + offset_m / u_map_size_m, plane));
     }
     return lit / float(FILTER_TAPS);
+}
+
+float soft_visibility(vec3 coord, vec3 n, sampler2D depth_raw, sampler2DShadow shadow_map) {
+    vec2 slope = depth_slope(n);
+    return filtered_visibility(coord, slope, blocker_search(coord, slope, depth_raw), shadow_map);
 }
 
 #endif
@@ -134,8 +150,25 @@ void main() {
     if (cos_in <= 0.0) return;
     vec3 coord;
     bool inside = map_coord(p, n, towards_light, cos_in, coord);
+#if SHADE_PAIR && SOFT_SHADOWS
+    // mu's map is rho's without O: its depths are never nearer, so where rho's
+    // search finds no blocker mu's finds none either and both take the plain
+    // test; only receivers near a blocker search mu's map as well.
+    float visibility = 1.0, visibility_mu = 1.0;
+    if (inside) {
+        vec2 slope = depth_slope(n);
+        vec2 found = blocker_search(coord, slope, u_depth_raw);
+        visibility = filtered_visibility(coord, slope, found, u_shadow_map);
+        visibility_mu = found.x == 0.0 ? texture(u_shadow_map_mu, coord)
+                                       : filtered_visibility(coord, slope, blocker_search(coord, slope, u_depth_raw_mu),
+                                                             u_shadow_map_mu);
+    }
+    out_irradiance = vec4(e * cos_in * visibility, 0.0);
+    out_irradiance_mu = vec4(e * cos_in * visibility_mu, 0.0);
+#else
     out_irradiance = vec4(e * cos_in * VISIBILITY(inside, coord, n, u_shadow_map, u_depth_raw), 0.0);
 #if SHADE_PAIR
     out_irradiance_mu = vec4(e * cos_in * VISIBILITY(inside, coord, n, u_shadow_map_mu, u_depth_raw_mu), 0.0);
+#endif
 #endif
 }
