@@ -103,6 +103,29 @@ def test_a_receiver_outside_the_volume_gets_an_emitters_light(distance_cells):
     assert not e_rho.any() and not e_mu.any()
 
 
+def test_os_own_light_is_read_from_nearer_than_the_cones_start():
+    """A real receiver one cell from O's lit surface: with the cones starting 2
+    cells out, O's own light is still read from 1 cell (its foot, where O's
+    bounce is strongest); the delta's and the real emission there are not (the
+    start keeps a receiver from reading its own surface). O's receivers do not
+    read O's own light so near (it would light O by itself)."""
+    n = 16
+    sheet = np.zeros((n, n, n, 3, 4))
+    sheet[2] = sh.vpl_coeffs(np.ones(3), np.array([0.0, 0.0, -1.0]))  # z = 2: 1 cell above the receiver
+    x = (np.array([8, 8, 1]) + 0.5) * CELL
+    up = np.array([0.0, 0.0, 1.0])
+    near, _ = cones.gather(x, up, 16, _empty_volumes(n, emission_object=sheet), np.zeros(3), CELL, 2.0)
+    far, _ = cones.gather(x, up, 16, _empty_volumes(n, emission_object=sheet), np.zeros(3), CELL, 1.5)
+    as_delta, _ = cones.gather(x, up, 16, _empty_volumes(n, emission_delta=sheet), np.zeros(3), CELL, 2.0)
+    on_o, _ = cones.gather(x, up, 16, _empty_volumes(n, emission_object=sheet), np.zeros(3), CELL, 2.0,
+                           receiver_is_object=True)
+    # A start of 1.5 reads the sheet's cell in the march, a start of 2 in the near
+    # step: the same (measured 134.4 and 133.9; the plane's exact irradiance is 100).
+    assert near[0] > 0 and near[0] == pytest.approx(far[0], rel=0.02)
+    # From 2 cells the march reads only the sheet's far tent (measured 0.63 of it).
+    assert as_delta[0] < 0.7 * near[0] and on_o[0] == pytest.approx(as_delta[0], rel=1e-12)
+
+
 def test_an_occluder_in_rho_blocks_the_real_light_behind_it():
     """A real emitting plane, and O's wall (coverage 1/2) between it and the
     receiver: rho gets what the wall lets through. A slab lets exp(-ln 2 / cos)
@@ -233,16 +256,17 @@ def test_cone_gather_matches_the_oracle(ctx, object_opacity):
     targets = gather.make_targets(size, direct, 1)
     targets.into_direct.clear(0.0, 0.0, 0.0, 0.0)
     grid = LPVGrid(ORIGIN, CELL, n)
-    # 6 cones reach footprints wider than the coarsest level's cell.
-    for count in (6, 9, 64):
+    # 6 cones reach footprints wider than the coarsest level's cell; a start of 2
+    # cells reads O's own light one cell out first.
+    for count, start in ((6, 1.0), (9, 2.0), (64, 1.0)):
         targets.into_direct.clear(0.0, 0.0, 0.0, 0.0)
-        gather.run(gbuffer=gbuffer, grid=grid, volumes=volumes, targets=targets, cone_count=count, start_cells=1.0,
-                   object_opacity=object_opacity, first_object_id=2)
+        gather.run(gbuffer=gbuffer, grid=grid, volumes=volumes, targets=targets, cone_count=count,
+                   start_cells=start, object_opacity=object_opacity, first_object_id=2)
         got = np.frombuffer(targets.gather.read(), np.float32).reshape(3, 4, 4)[..., :3]
         want = np.zeros((3, 4, 3))
         for j in range(3):
             for i in range(4):
-                e_rho, e_mu = cones.gather(points[j, i], normals[j, i], count, vol, ORIGIN, CELL, 1.0,
+                e_rho, e_mu = cones.gather(points[j, i], normals[j, i], count, vol, ORIGIN, CELL, start,
                                            receiver_is_object=bool(is_object[j, i, 0]),
                                            object_opacity=object_opacity, environment=sky)
                 want[j, i] = e_rho if is_object[j, i, 0] else e_rho - e_mu

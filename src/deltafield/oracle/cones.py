@@ -34,7 +34,10 @@ instead of two; docs/radiometry.md.) Along it
 
 starting ``start_cells`` cells from x (or, from a receiver outside the volume,
 where the cone enters it: :func:`box_entry`) and ending where the cone leaves the
-volume or T_real < T_MIN: at the first real surface, whose emission counts in
+volume or T_real < T_MIN. (O's own emission is read nearer, at 1, 2, ... cells
+short of the start, one level-0 cell a step: the start keeps a receiver from
+reading its own surface, which O's cells never are, and the near side of O's
+bounce is the strongest, at its foot.) at the first real surface, whose emission counts in
 full. The real extinction does not dim the real emission before it, because a
 voxelized surface's emission and its extinction share cells and the filtering
 puts the extinction in front: at coarse levels a sample a footprint before a
@@ -205,6 +208,15 @@ def trace_pair(origin_world, direction, omega: float, volumes: dict, origin_grid
     # A receiver outside the volume starts where its cone enters it (or not at all).
     t = max(start_cells, t_in + ENTRY_CELLS) * s if t_in < t_out else np.inf
     sqrt_omega = np.sqrt(omega)
+    if not receiver_is_object and t_in < 0.0:
+        # O's own light from nearer than the cones start, one cell a step (module doc).
+        t_near = 1.0
+        while t_near < start_cells - 0.5:
+            cell = origin_cell + t_near * d
+            if np.any(cell < 0.0) or np.any(cell >= n):
+                break
+            rho = rho + lobe_intensity(sample(volumes["emission_object"], cell, 0.0), toward) / s ** 2
+            t_near += 1.0
     while t_real >= T_MIN:
         cell = origin_cell + t / s * d
         if not np.all(np.isfinite(cell)) or np.any(cell < 0.0) or np.any(cell >= n):

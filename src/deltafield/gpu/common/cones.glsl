@@ -89,6 +89,20 @@ void cone_trace_pair(vec3 x, vec3 n, bool object_receiver, out vec3 e_rho, out v
         // A receiver outside the volume starts where its cone enters it (or not at all).
         vec2 span = box_entry(origin_cell, d, n_cells);
         float t = span.x < span.y ? max(u_start_cells, span.x + ENTRY_CELLS) * s : 1e30;
+#if CONE_EMISSION
+        // O's own light from nearer than the cones start, one cell a step (the
+        // start keeps a receiver from reading its own surface, which O's cells
+        // never are): the near side of O's bounce, strongest at its foot.
+        if (!object_receiver && span.x < 0.0) {
+            for (float t_near = 1.0; t_near < u_start_cells - 0.5; t_near += 1.0) {
+                vec3 uvw = (origin_cell + t_near * d) / n_cells;
+                if (any(lessThan(uvw, vec3(0.0))) || any(greaterThanEqual(uvw, vec3(1.0)))) break;
+                vec4 p2 = textureLod(u_delta_pack2, uvw, 0.0), p3 = textureLod(u_delta_pack3, uvw, 0.0);
+                vec4 p4 = textureLod(u_delta_pack4, uvw, 0.0);
+                l_rho += max(lobe(p2.yzw, p3.xyz, vec3(p3.w, p4.xy), toward), vec3(0.0)) * inv_volume * s;
+            }
+        }
+#endif
         while (t_real >= T_MIN) {
             vec3 cell = origin_cell + (t / s) * d;
             if (any(lessThan(cell, vec3(0.0))) || any(greaterThanEqual(cell, vec3(n_cells)))) break;
