@@ -46,7 +46,7 @@ def project_points(camera: Camera, pos_world: np.ndarray) -> np.ndarray:
 def depth_range(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> tuple[float, float]:
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     zc = (corners @ camera.world_to_camera[:3, :3].T + camera.world_to_camera[:3, 3])[:, 2]
-    z_far = max(float(zc.max()) * 1.05, 1e-2)
+    z_far = max(float(zc.max()) * 1.05, 1e-3 * float(np.linalg.norm(np.asarray(hi) - np.asarray(lo))))
     z_near = max(float(zc.min()) * 0.95, z_far * 1e-4)
     return z_near, z_far
 

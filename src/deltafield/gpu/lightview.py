@@ -43,8 +43,10 @@ def directional_view(light: DirectionalLight, box_lo, box_hi, scene_lo, scene_hi
     scene = _box_corners(scene_lo, scene_hi) @ basis.T
     centre = 0.5 * (box.min(axis=0) + box.max(axis=0))
     half = 0.5 * float(np.max(box.max(axis=0)[:2] - box.min(axis=0)[:2]))
-    z_near = float(scene[:, 2].min()) - 1e-3
-    z_far = float(max(scene[:, 2].max(), box[:, 2].max())) + 1e-3
+    # Relative to the scene's size, not metres (tests/test_invariance.py).
+    margin = max(1e-3 * float(np.linalg.norm(np.asarray(scene_hi) - np.asarray(scene_lo))), 1e-30)
+    z_near = float(scene[:, 2].min()) - margin
+    z_far = float(max(scene[:, 2].max(), box[:, 2].max())) + margin
     # Orthographic: light-space x, y -> [-1, 1] around the box, z -> [-1, 1] near..far.
     proj = np.zeros((4, 4))
     proj[0, :3] = basis[0] / half
@@ -63,9 +65,12 @@ def spot_view(light: SpotLight, scene_lo, scene_hi, box_lo, box_hi, res: int) ->
     pos = np.asarray(light.position_world, dtype=np.float64)
     half_angle = np.radians(min(float(light.outer_deg), 85.0))
     tan_half = float(np.tan(half_angle))
-    corners = (_box_corners(np.minimum(scene_lo, box_lo), np.maximum(scene_hi, box_hi)) - pos) @ basis.T
-    z_far = max(float(corners[:, 2].max()), 1e-2) * 1.01
-    z_near = max(z_far * 1e-3, 1e-3)
+    lo, hi = np.minimum(scene_lo, box_lo), np.maximum(scene_hi, box_hi)
+    corners = (_box_corners(lo, hi) - pos) @ basis.T
+    # Relative to the scene's size, never in metres: a spot a millimetre from a
+    # small scene keeps it in its map (tests/test_invariance.py).
+    z_far = max(float(corners[:, 2].max()), 1e-3 * float(np.linalg.norm(hi - lo))) * 1.01
+    z_near = z_far * 1e-3
     view = np.eye(4)
     view[:3, :3] = basis
     view[:3, 3] = -basis @ pos

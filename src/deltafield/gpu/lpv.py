@@ -61,10 +61,16 @@ def grid_for(scene: Scene) -> LPVGrid:
         else:
             los, his = zip(*(m.bounds_world() for m in scene.real))
         lo, hi = np.min(los, axis=0), np.max(his, axis=0)
-        edge = max(float(np.max(hi - lo)), 1e-3) * scene.settings.volume_scale
+        extent = float(np.max(hi - lo))
+        if extent <= 0.0:  # a point: no size of its own, a thousandth of the scene's
+            scene_lo, scene_hi = scene_bounds(scene)
+            extent = max(float(np.max(scene_hi - scene_lo)) * 1e-3, np.finfo(np.float32).tiny)
+        edge = extent * scene.settings.volume_scale
         centre = 0.5 * (lo + hi)
     cell = edge / res
-    origin = np.floor((centre - 0.5 * edge) / cell) * cell
+    # A millionth of a cell keeps round numbers (a corner exactly on a cell
+    # boundary) from snapping either way with the rounding of a scale.
+    origin = np.floor((centre - 0.5 * edge) / cell + 1e-6) * cell
     return LPVGrid(origin, cell, res)
 
 
