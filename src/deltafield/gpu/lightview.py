@@ -2,7 +2,8 @@
 
 Directional lights get an orthographic map fitted to the LPV box (where the
 delta lives) with depth fitted to the whole scene, so occluders outside the box
-still cast; spot lights a perspective map covering their outer cone.
+still cast; spot lights a perspective map covering their outer cone, narrowed
+to the box's angle where the box is ahead of them.
 """
 
 from __future__ import annotations
@@ -65,6 +66,13 @@ def spot_view(light: SpotLight, scene_lo, scene_hi, box_lo, box_hi, res: int) ->
     pos = np.asarray(light.position_world, dtype=np.float64)
     half_angle = np.radians(min(float(light.outer_deg), 85.0))
     tan_half = float(np.tan(half_angle))
+    # Narrowed to the volume box where the whole box is ahead of the spot: O and
+    # every shadow it casts (behind it, along the spot's rays) lie within the
+    # box's angle, so the map's texels go where the delta is, as the
+    # directional map's do (a wide spot far away had texels of a cell's size).
+    box = (_box_corners(np.asarray(box_lo, dtype=np.float64), np.asarray(box_hi, dtype=np.float64)) - pos) @ basis.T
+    if np.all(box[:, 2] > 0.0):
+        tan_half = min(tan_half, float(np.max(np.abs(box[:, :2]) / box[:, 2:3])))
     lo, hi = np.minimum(scene_lo, box_lo), np.maximum(scene_hi, box_hi)
     corners = (_box_corners(lo, hi) - pos) @ basis.T
     # Relative to the scene's size, never in metres: a spot a millimetre from a
