@@ -380,3 +380,23 @@ def test_read_names_what_it_offers(ctx):
         renderer.render_frame()
         assert renderer.read("delta_volume").shape == (8, 8, 8, 3, 4)
         assert np.any(renderer.read("delta_volume"))
+
+
+def test_a_far_wide_spots_map_covers_the_volume_not_its_whole_cone():
+    """A 60-degree spot 4 m from a 0.3 m volume: its map spans the volume's angle
+    (every corner inside it, texels a few times finer than the whole cone's),
+    and falls back to the whole cone where the volume is not all ahead of it."""
+    from deltafield.gpu.lightview import spot_view
+    from deltafield.scene.model import SpotLight
+
+    lo, hi = np.array([-0.15, 0.0, -0.15]), np.array([0.15, 0.3, 0.15])
+    spot = SpotLight(np.array([0.0, 4.0, 1.0]), np.array([0.0, -4.0, -1.0]) / np.hypot(4.0, 1.0),
+                     np.ones(3), 50.0, 60.0)
+    view = spot_view(spot, lo, hi, lo, hi, 256)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    clip = np.c_[corners, np.ones(8)] @ view.view_proj.T
+    ndc = clip[:, :2] / clip[:, 3:4]
+    assert np.abs(ndc).max() == pytest.approx(1.0, abs=1e-9)  # the widest corner on the map's edge
+    assert view.texel_tan_size < 0.2 * 2.0 * np.tan(np.radians(60.0)) / 256
+    inside = SpotLight(np.array([0.0, 0.1, 0.0]), np.array([0.0, -1.0, 0.0]), np.ones(3), 50.0, 60.0)
+    assert spot_view(inside, lo, hi, lo, hi, 256).texel_tan_size == pytest.approx(2.0 * np.tan(np.radians(60.0)) / 256)
