@@ -377,6 +377,10 @@ def _bad_clip(kind: str, root: Path, frame: np.ndarray) -> Path:
         cv2.imwrite(str(folder / "b.png"), frame[:, :300])
     elif kind == "unreadable image":
         (folder / "b.png").write_bytes(b"\x89PNG\r\n\x1a\n but not really")
+    elif kind == "frame declaring 10^10 pixels":
+        from test_hostile_inputs import HUGE_PNG
+
+        (folder / "b.png").write_bytes(HUGE_PNG)
     elif kind == "not the camera's size":
         (folder / "a.png").unlink()
         cv2.imwrite(str(folder / "a.png"), frame[:120, :160])
@@ -389,6 +393,7 @@ BAD_CLIPS = {
     "empty folder": "no images in the folder",
     "mixed sizes": "b.png: 300x240, but the clip's first frame is 320x240 (frames of mixed sizes)",
     "unreadable image": "b.png: not a readable image",
+    "frame declaring 10^10 pixels": "b.png: not a readable image",
     "not the camera's size": "a.png: the clip's frames are 160x120 but the scene's camera is 320x240",
 }
 

@@ -82,10 +82,10 @@ class ImageFolder:
     def frames(self) -> Iterator[np.ndarray]:
         import cv2
 
+        from .imageio import decode_image
+
         for path in self.files:
-            bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)  # 16-bit files come back scaled to 8 bits
-            if bgr is None:
-                raise InputError(f"{path}: not a readable image")
+            bgr = decode_image(path, cv2.IMREAD_COLOR, "frame")  # 16-bit files come back scaled to 8 bits
             yield np.ascontiguousarray(bgr[:, :, ::-1])
 
 

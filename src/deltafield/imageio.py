@@ -58,6 +58,37 @@ def decoder_messages(path):
                               stacklevel=3)
 
 
+def check_input_file(path: Path, what: str = "image") -> None:
+    """InputError unless ``path`` is a regular file: a folder is named as one, and
+    a FIFO or device (which a decoder would block on or read without end) is refused."""
+    if path.is_dir():
+        raise InputError(f"{path}: {what} file is a folder")
+    if not path.exists():
+        raise InputError(f"{path}: {what} file not found")
+    if not path.is_file():
+        raise InputError(f"{path}: {what} file is not a regular file")
+
+
+def decode_image(path: str | Path, flags: int, what: str = "image", label: str = "") -> np.ndarray:
+    """``cv2.imread(path, flags)``, or one InputError naming the file (``what``
+    it should be; ``label`` before the reason, ``"marker pattern: "``): not a
+    file, not decodable, or declaring more pixels than OpenCV will allocate
+    (CV_IO_MAX_IMAGE_PIXELS, for which imread raises instead of returning None).
+    The C decoders' own output is caught (:func:`decoder_messages`)."""
+    import cv2
+
+    path = Path(path)
+    check_input_file(path, what)
+    try:
+        with decoder_messages(path):
+            raw = cv2.imread(str(path), flags)
+            if raw is None:  # raised inside: a failed decode's complaints are not also a warning
+                raise InputError(f"{path}: {label}not a readable image")
+    except cv2.error as exc:
+        raise InputError(f"{path}: {label}not a readable image (OpenCV: {exc.err})") from None
+    return raw
+
+
 def read_image_linear(path: str | Path) -> np.ndarray:
     """Read a photo or HDR image as float32 linear RGB (H, W, 3).
 
@@ -67,24 +98,19 @@ def read_image_linear(path: str | Path) -> np.ndarray:
     import cv2
 
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: image file not found")
     suffix = path.suffix.lower()
     if suffix == ".exr":
+        check_input_file(path)
         img = read_exr(path)
     else:
-        with decoder_messages(path):
-            raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR)
-            if raw is None:
-                raise InputError(f"{path}: not a readable image")
-        if raw is None:
-            raise InputError(f"{path}: not a readable image")
+        raw = decode_image(path, cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR)
         if raw.ndim == 2:
             raw = np.repeat(raw[:, :, None], 3, axis=2)
         if raw.shape[2] == 4:
             raw = raw[:, :, :3]
         rgb = raw[:, :, ::-1]
-        if suffix == ".hdr" or raw.dtype == np.float32:
+        # What the file holds decides, not its name: float pixels are radiance, integers sRGB.
+        if raw.dtype == np.float32:
             img = np.ascontiguousarray(rgb, dtype=np.float32)
         elif raw.dtype == np.uint8:
             img = srgb_to_linear(rgb.astype(np.float32) / 255.0)

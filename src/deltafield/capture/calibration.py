@@ -83,6 +83,8 @@ def read_camera_calibration(path: str | Path) -> Calibration:
         raise InputError(f"{path}: camera matrix holds NaN or Inf")
     if k[0, 0] <= 0 or k[1, 1] <= 0:
         raise InputError(f"{path}: focal length must be positive (fx={k[0, 0]}, fy={k[1, 1]})")
+    if not (k[1, 0] == k[2, 0] == k[2, 1] == 0.0 and k[2, 2] == 1.0):
+        raise InputError(f"{path}: camera matrix must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]], got {k.tolist()}")
     if np.abs(k).max() > MAX_COORDINATE:
         raise InputError(f"{path}: camera matrix entries beyond {MAX_COORDINATE:g} px (the scene schema's range)")
     dist = np.zeros(5) if d is None else np.asarray(d, dtype=np.float64).ravel()

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 
+from ..errors import InputError
 from ..scene.settings import choices, declarations
 
 
@@ -16,6 +17,12 @@ def parse_bool(text: str) -> bool:
     if value in ("false", "0", "no", "off"):
         return False
     raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+
+
+def check_max_depth(value: int, option: str) -> None:
+    """A path tracer's depth (Mitsuba's max_depth): -1 (unlimited) or at least 1."""
+    if value == 0 or value < -1:
+        raise InputError(f"{option}: must be -1 (unlimited) or >= 1, got {value}")
 
 
 def flag(setting: str) -> str:

@@ -41,6 +41,7 @@ from ..cluster import JobProgress, Task, add_ray_arguments, check_ray_arguments,
 from ..errors import InputError
 from ..imageio import write_files_atomically
 from ..reference.mitsuba_scene import DEFAULT_MAX_DEPTH
+from .common import check_max_depth
 
 
 HELP = "path-traced reference of a scene (Mitsuba 3)"
@@ -119,8 +120,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.spp is None or args.spp <= 0:
         raise InputError(f"--spp must be a positive number of samples per pixel, got {args.spp}")
-    if args.max_depth == 0 or args.max_depth < -1:
-        raise InputError(f"--max-depth must be -1 (unlimited) or >= 1, got {args.max_depth}")
+    check_max_depth(args.max_depth, "--max-depth")
     if args.tile is not None and args.tile < 1:
         raise InputError(f"--tile: must be a positive number of pixels, got {args.tile}")
     resume, args.resume = args.resume, False  # --resume is this command's own (tiles), not the cluster's

@@ -57,7 +57,7 @@ from ..scene.loader import load_scene
 from ..sequence import check_sequence_args, frame_name, render_sequence
 from ..cluster import (JobProgress, add_ray_arguments, check_ray_arguments, cluster_frames, complete_png,
                        connect_args)
-from .common import add_setting_overrides, setting_overrides
+from .common import add_setting_overrides, check_max_depth, setting_overrides
 
 HELP = "frames with the light orbiting O, and their flicker"
 
@@ -118,6 +118,8 @@ class FrameWriter:
 def run(args: argparse.Namespace) -> int:
     scene = api.apply_overrides(load_scene(args.scene), setting_overrides(args))
     check_sequence_args(args.orbit_light, args.frames, args.reference_spp)
+    if args.reference_spp is not None:
+        check_max_depth(args.reference_max_depth, "--reference-max-depth")
     if (Path(args.out) / "flicker.json").is_dir():
         raise InputError(f"{Path(args.out) / 'flicker.json'}: is a folder, not a file the output can replace")
     if not check_ray_arguments(args):

@@ -49,7 +49,8 @@ class Result:
 
     @property
     def background(self) -> np.ndarray:
-        return self.composite - self.delta
+        """composite - delta, in float64 (float32 pixels near 3e38 would overflow)."""
+        return self.composite.astype(np.float64) - self.delta
 
 
 def relative_delta_error(ref_delta: np.ndarray, cand_delta: np.ndarray, real: np.ndarray) -> float:
@@ -95,8 +96,8 @@ def compare(reference: Result, candidate: Result) -> dict:
         if mask.shape != (h, w):
             raise InputError(f"{who} mask is {_size(mask.shape)}, the images are {w}x{h}")
     real = ~reference.mask
-    bg = reference.background.mean(axis=2)
-    ref_d, cand_d = reference.delta.mean(axis=2), candidate.delta.mean(axis=2)
+    bg = reference.background.mean(axis=2)  # float64, as the means below: float32 pixels near 3e38 overflow
+    ref_d, cand_d = reference.delta.mean(axis=2, dtype=np.float64), candidate.delta.mean(axis=2, dtype=np.float64)
     shadow, shadow_n = _agreement(ref_d, cand_d, bg, real, -1.0)
     bleed, bleed_n = _agreement(ref_d, cand_d, bg, real, +1.0)
     union = int((reference.mask | candidate.mask).sum())
@@ -154,7 +155,7 @@ def load_result(folder: str | Path, who: str, extra: tuple[str, ...] = ()) -> Re
     """Read composite.exr, delta.exr and mask.png (and check ``extra`` exist)."""
     import cv2
 
-    from ..imageio import read_exr
+    from ..imageio import decode_image, read_exr
 
     folder = Path(folder)
     if not folder.is_dir():
@@ -169,9 +170,7 @@ def load_result(folder: str | Path, who: str, extra: tuple[str, ...] = ()) -> Re
     for name, img in (("composite.exr", composite), ("delta.exr", delta)):
         if not np.all(np.isfinite(img)):
             raise InputError(f"{folder / name}: holds NaN or Inf")
-    raw = cv2.imread(str(folder / "mask.png"), cv2.IMREAD_GRAYSCALE)
-    if raw is None:
-        raise InputError(f"{folder / 'mask.png'}: not a readable image")
+    raw = decode_image(folder / "mask.png", cv2.IMREAD_GRAYSCALE)
     if raw.shape != composite.shape[:2]:
         raise InputError(f"{folder}: mask.png is {_size(raw.shape)} but composite.exr is {_size(composite.shape)}")
     return Result(composite, delta, raw > 127)

@@ -26,7 +26,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..imageio import encode_exr, read_exr, write_files_atomically
+from ..imageio import decode_image, encode_exr, read_exr, write_files_atomically
 from ..reference import REFERENCE_FILES, reference_files, render_reference
 from ..sequence import reference_sequence
 from .metrics import Result, load_result
@@ -77,7 +77,7 @@ def cached_reference(scene, spp: int, max_depth: int, folder: str | Path, backgr
         r = render_reference(scene, spp=spp, max_depth=max_depth, seed=0)
         write_files_atomically(folder, reference_files(r.mu if background is None else background, r))
         log(f"  reference {folder.name}: {spp} spp, max_depth {max_depth}, {time.perf_counter() - start:.0f} s")
-    mask = cv2.imread(str(folder / "mask.png"), cv2.IMREAD_GRAYSCALE) > 127
+    mask = decode_image(folder / "mask.png", cv2.IMREAD_GRAYSCALE) > 127
     return Result(read_exr(folder / "composite.exr"), read_exr(folder / "delta.exr"), mask), read_exr(folder / "mu.exr")
 
 

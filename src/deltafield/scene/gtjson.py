@@ -72,8 +72,8 @@ class _SpotJSON(_Model):
     position: Vec3
     direction: Vec3
     intensity: RGB
-    cutoff_angle_deg: float = Field(gt=0, le=180)
-    falloff_start_deg: float = Field(ge=0, le=180)
+    cutoff_angle_deg: float = Field(strict=True, gt=0, le=180, allow_inf_nan=False)
+    falloff_start_deg: float = Field(strict=True, ge=0, le=180, allow_inf_nan=False)
 
 
 class _EnvironmentJSON(_Model):
@@ -106,9 +106,13 @@ def load_gt_scene(path: str | Path, background: Literal["mu"] | None = "mu") -> 
     path = Path(path)
     text = read_scene_text(path)
     try:
-        raw = json.loads(text)
+        raw = json.loads(text, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
         raise InputError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    except _DuplicateKey as exc:
+        raise InputError(f"{path}: key '{exc}' appears twice in one object (which one is meant?)") from None
+    except RecursionError:
+        raise InputError(f"{path}: not a scene: nested too deeply to read") from None
     if not isinstance(raw, dict):
         raise InputError(f"{path}: top level must be a JSON object")
     units = raw.get("units", "meters")
@@ -119,6 +123,8 @@ def load_gt_scene(path: str | Path, background: Literal["mu"] | None = "mu") -> 
     camera = _camera(doc.camera, path)
     real = [_object(o, path, f"real[{i}]") for i, o in enumerate(doc.real)]
     synthetic = [_object(o, path, f"synthetic[{i}]") for i, o in enumerate(doc.synthetic)]
+    if not real and not synthetic:
+        raise InputError(f"{path}: real, synthetic: the scene has no objects")
     lights, environment = [], None
     for i, light in enumerate(doc.lights):
         field = f"lights[{i}]"
@@ -147,6 +153,20 @@ def load_gt_scene(path: str | Path, background: Literal["mu"] | None = "mu") -> 
         source=str(path),
         environment=environment,
     )
+
+
+class _DuplicateKey(Exception):
+    pass
+
+
+def _unique_keys(pairs: list[tuple[str, object]]) -> dict:
+    """A JSON object's dict; a key given twice is an error (json keeps the last one silently)."""
+    out = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(key)
+        out[key] = value
+    return out
 
 
 def _environment(raw: dict, path: Path, field: str):
@@ -190,8 +210,6 @@ def _camera(cam: _CameraJSON, path: Path) -> Camera:
 
 def _object(obj: _ObjectJSON, path: Path, field: str) -> MeshInstance:
     name = obj.name or field
-    if not np.allclose(obj.object_to_world[3], [0.0, 0.0, 0.0, 1.0]):
-        raise InputError(f"{path}: {field}.object_to_world: last row must be [0, 0, 0, 1] (an affine transform)")
     o2w = object_transform(obj.object_to_world, f"{path}: {field}.object_to_world")
     albedo = np.asarray(obj.albedo, dtype=np.float64)
     if np.any(albedo > 1.0):
@@ -206,7 +224,8 @@ def _object(obj: _ObjectJSON, path: Path, field: str) -> MeshInstance:
         if obj.size is None or len(obj.size) != want:
             raise InputError(f"{path}: {field}.size: a {obj.type} needs {want} sizes in metres")
         vertices, faces = shape_mesh(obj.type, obj.size)
-    placed_mesh(name, vertices, faces, o2w, f"{path}: {field}")
+    placed_mesh(name, vertices, faces, o2w, f"{path}: {field}" if obj.type != "mesh" else
+                f"{path}: {field}.file: {path.parent / obj.file}")
 
     return MeshInstance(
         name=name,
@@ -261,13 +280,19 @@ def _gt_mu(path: Path, camera: Camera) -> np.ndarray:
         raise InputError(f"{npz_path}: not found (needed for the background 'mu' of {path})")
     try:
         with np.load(npz_path) as gt:
-            mu = np.asarray(gt["mu"], dtype=np.float32)
+            mu = gt["mu"]
     except KeyError:
         raise InputError(f"{npz_path}: has no 'mu' array") from None
     except Exception as exc:  # zipfile / pickle errors of a damaged file
         raise InputError(f"{npz_path}: not a readable .npz file ({exc})") from None
+    if mu.dtype.kind not in "fiu":  # complex, strings, objects: not radiance
+        raise InputError(f"{npz_path}: mu holds {mu.dtype} values, not real numbers")
     if mu.shape != (camera.height, camera.width, 3):
         raise InputError(
             f"{npz_path}: mu is {mu.shape}, but the camera of {path} is {camera.height}x{camera.width}x3"
         )
+    with np.errstate(over="ignore", invalid="ignore"):
+        mu = mu.astype(np.float32)  # beyond float32's range becomes Inf, refused here
+    if not np.all(np.isfinite(mu)):
+        raise InputError(f"{npz_path}: mu holds NaN or Inf values (or values beyond float32's range)")
     return np.ascontiguousarray(mu)

@@ -164,6 +164,11 @@ def _camera(spec: SceneSpec, resolve, source: str) -> Camera:
     c = spec.camera
     if c.calibration is not None:
         calibration = read_camera_calibration(resolve(c.calibration))
+        # The renderer's camera is fx, fy, cx, cy (model.Camera): a skew would be dropped
+        # from the render but kept by the lens remap.
+        if abs(calibration.K[0, 1]) > 1e-6 * calibration.K[0, 0]:
+            raise InputError(f"{calibration.source}: camera matrix has a skew ({calibration.K[0, 1]:g} px); "
+                             f"{source}: camera.calibration needs a camera without one")
         # The camera matrix must be in pixels of camera.width x camera.height (the background's size).
         k = fit_intrinsics_to_image(calibration.K, calibration.image_size, c.width, c.height,
                                     calibration_name=calibration.source,
@@ -210,7 +215,9 @@ def _object(o: ObjectSpec, resolve, field: str, source: str) -> MeshInstance:
         else:
             uv = texture = None
     m = object_transform(o.object_to_world, f"{source}: {field}.object_to_world")
-    placed_mesh(o.name or field, verts, faces, m, f"{source}: {field}")
+    # A mesh file's degenerate or far-flung geometry is the file's: name it.
+    where = f"{source}: {field}" if o.mesh is None else f"{source}: {field}.mesh: {resolve(o.mesh)}"
+    placed_mesh(o.name or field, verts, faces, m, where)
     return MeshInstance(o.name or field, verts, faces, m, albedo, uv, texture)
 
 
@@ -243,20 +250,26 @@ def lights_from_spec(spec, resolve, field: str, source: str):
             raise InputError(f"{source}: {field}.inner_deg: must not exceed outer_deg")
         return [SpotLight(np.array(spec.position), unit_vector(spec.direction, f"{source}: {field}.direction"),
                           np.array(spec.intensity), spec.inner_deg, spec.outer_deg)]
-    return lights_from_probe(resolve(spec.path), model=spec.model, lights=spec.lights, center=spec.center,
-                             radius=spec.radius, rotate_deg=spec.rotate_deg, mirror=spec.mirror,
+    return lights_from_probe(_probe_path(spec, resolve, field, source), model=spec.model, lights=spec.lights,
+                             center=spec.center, radius=spec.radius, rotate_deg=spec.rotate_deg, mirror=spec.mirror,
                              camera_to_world=None if spec.camera_to_world is None else np.array(spec.camera_to_world),
                              min_elevation_deg=spec.min_elevation_deg,
                              calibration=None if spec.calibration is None else resolve(spec.calibration))
 
 
+def _probe_path(spec, resolve, field: str, source: str) -> Path:
+    """A probe or environment light's image file, which must be there."""
+    path = resolve(spec.path)
+    if not path.is_file():
+        raise InputError(f"{source}: {field}.path: {path} not found" if not path.exists() else
+                         f"{source}: {field}.path: {path} is not a file")
+    return path
+
 
 def environment_from_spec(spec, resolve, field: str, source: str):
     """The probe as one EnvironmentLight (its image read and its mapping checked now)."""
-    path = resolve(spec.path)
-    if not path.is_file():
-        raise InputError(f"{source}: {field}.path: {path} not found")
-    return load_environment(path, model=spec.model, scale=spec.scale, rotate_deg=spec.rotate_deg,
+    return load_environment(_probe_path(spec, resolve, field, source), model=spec.model, scale=spec.scale,
+                            rotate_deg=spec.rotate_deg,
                             camera_to_world=None if spec.camera_to_world is None else np.array(spec.camera_to_world),
                             mirror=spec.mirror, min_elevation_deg=spec.min_elevation_deg, center=spec.center,
                             radius=spec.radius,

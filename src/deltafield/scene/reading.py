@@ -11,6 +11,7 @@ whose message starts with ``where``, the caller's "file: field" prefix
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 from typing import Sequence
 
@@ -23,11 +24,15 @@ from .shapes import box_mesh, quad_mesh
 def read_scene_text(path: Path) -> str:
     """The scene file's text (UTF-8)."""
     if not path.is_file():
-        raise InputError(f"{path}: scene file not found")
+        raise InputError(f"{path}: scene file not found" if not path.exists() else
+                         f"{path}: not a scene file ({'a folder' if path.is_dir() else 'not a regular file'})")
     try:
-        return path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: cannot read scene file ({exc})") from None
+    # A byte order mark (editors on Windows write one) is UTF-8 all the same; TOML
+    # and JSON readers would take it for a stray character at line 1, column 1.
+    return text.removeprefix("\ufeff")
 
 
 def intrinsic_matrix(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
@@ -46,8 +51,13 @@ def rigid_pose(rows, where: str, atol: float) -> np.ndarray:
 
 
 def object_transform(rows, where: str) -> np.ndarray:
-    """A 4x4 object-to-world matrix whose 3x3 part is invertible (scale and shear allowed)."""
+    """A 4x4 affine object-to-world matrix (last row [0, 0, 0, 1]) whose 3x3 part
+    is invertible (scale and shear allowed). The meshes are placed by its first
+    three rows alone, so any other last row would be silently dropped."""
     m = np.array(rows, dtype=np.float64)
+    if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0]):
+        raise InputError(f"{where}: last row must be [0, 0, 0, 1] (an affine transform), got {m[3].tolist()}")
+    m[3] = [0.0, 0.0, 0.0, 1.0]
     if abs(np.linalg.det(m[:3, :3])) < 1e-12:
         raise InputError(f"{where}: matrix is singular")
     return m
@@ -97,15 +107,37 @@ def read_mesh(mesh_path: Path, where: str):
     if not mesh_path.is_file():
         raise InputError(f"{where}: mesh file {mesh_path} not found")
     try:
-        mesh = trimesh.load(str(mesh_path), force="mesh", process=False)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            mesh = trimesh.load(str(mesh_path), force="mesh", process=False)
     except Exception as exc:  # trimesh raises many kinds for unreadable files
         raise InputError(f"{where}: cannot read mesh {mesh_path} ({exc})") from None
+    for caught_warning in caught:
+        # NumPy's overflow or invalid-value warnings while trimesh parses (a colour of 1e308)
+        # are the file's numbers: an error naming it, not a stray warning line.
+        if issubclass(caught_warning.category, RuntimeWarning):
+            raise InputError(f"{where}: cannot read mesh {mesh_path} (a number beyond float range: "
+                             f"{caught_warning.message})")
+        warnings.warn(caught_warning.message, caught_warning.category, stacklevel=2)
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise InputError(f"{where}: {mesh_path} holds no triangles")
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    # process=False leaves the file's arrays unchecked: a short vertex line, or a
+    # face index past the vertices (or negative, which NumPy would wrap), is caught here.
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise InputError(f"{where}: {mesh_path}: vertices need 3 coordinates each, got an array of "
+                         f"shape {vertices.shape}")
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise InputError(f"{where}: {mesh_path}: faces need 3 vertex indices each, got an array of shape {faces.shape}")
+    outside = (faces < 0) | (faces >= len(vertices))
+    if outside.any():
+        face = int(np.flatnonzero(outside.any(axis=1))[0])
+        raise InputError(f"{where}: {mesh_path}: face {face} refers to vertex {int(faces[outside][0])}, but the mesh "
+                         f"has vertices 0 to {len(vertices) - 1}")
     if not np.all(np.isfinite(vertices)):
         raise InputError(f"{where}: {mesh_path} has NaN or Inf vertices")
-    return mesh, vertices, np.asarray(mesh.faces, dtype=np.int64)
+    return mesh, vertices, faces
 
 
 # float32 on the GPU: world coordinates beyond this lose every digit that

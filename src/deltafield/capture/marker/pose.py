@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import InputError
+from ...imageio import decode_image
 from ..calibration import fit_intrinsics_to_image, read_camera_calibration
 from .detection import detect_marker
 from .spec import MarkerSpec, parse_marker_spec
@@ -37,6 +38,9 @@ WORLD_TO_IPPE = np.array(
 )
 
 _MAX_PLAUSIBLE_SIZE_M = 10.0
+# Below a millimetre no printer makes a marker's cells nor a camera resolves them
+# (and the pose's arithmetic loses its digits well before float's smallest numbers).
+_MIN_PLAUSIBLE_SIZE_M = 1e-3
 
 
 def marker_corners_world(size_m: float) -> np.ndarray:
@@ -342,9 +346,9 @@ def check_marker_size(size_m: float) -> float:
         raise InputError(f"marker size: {size_m!r} is not a number of metres") from None
     if not math.isfinite(size) or size <= 0.0:
         raise InputError(f"marker size: side length must be a positive number of metres, got {size_m!r}")
-    if size > _MAX_PLAUSIBLE_SIZE_M:
+    if not _MIN_PLAUSIBLE_SIZE_M <= size <= _MAX_PLAUSIBLE_SIZE_M:
         raise InputError(
-            f"marker size: {size} m is not plausible for a printed marker; give the side length in metres (e.g. 0.1 for 10 cm)"
+            f"marker size: {size:g} m is not plausible for a printed marker; give the side length in metres (e.g. 0.1 for 10 cm)"
         )
     return size
 
@@ -396,11 +400,7 @@ def read_photo(image: "str | Path | np.ndarray") -> tuple[np.ndarray, str]:
         array, name = image, "image"
     else:
         path = Path(image)
-        if not path.is_file():
-            raise InputError(f"{path}: image file not found")
-        array = cv2.imread(str(path), cv2.IMREAD_COLOR)  # 16-bit files come back scaled to 8 bits
-        if array is None:
-            raise InputError(f"{path}: not a readable image")
+        array = decode_image(path, cv2.IMREAD_COLOR)  # 16-bit files come back scaled to 8 bits
         name = str(path)
     if array.dtype != np.uint8:
         raise InputError(f"{name}: marker tracking needs an 8-bit image, got {array.dtype}")

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import InputError
-from ...imageio import decoder_messages
+from ...imageio import decode_image
 
 
 @dataclass(frozen=True)
@@ -129,13 +129,7 @@ def load_pattern_marker(path: str | Path) -> PatternMarker:
     """
     import cv2
 
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: marker pattern image not found")
-    with decoder_messages(path):
-        grey = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if grey is None:
-        raise InputError(f"{path}: marker pattern: not a readable image")
+    grey = decode_image(path, cv2.IMREAD_GRAYSCALE, what="marker pattern image", label="marker pattern: ")
     dark = grey < 128
     if not dark.any():
         raise InputError(f"{path}: marker pattern: the image has no black square")

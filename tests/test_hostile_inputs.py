@@ -1,0 +1,325 @@
+"""Hostile inputs found by a sweep of the commands, each once a traceback, a
+silent acceptance or a message that did not name its file: image headers that
+declare more pixels than OpenCV will allocate, FIFOs and folders where files
+belong, mesh files whose arrays are malformed or index past their vertices,
+projective object transforms, gt-scene/1 files nested too deeply, with duplicate
+keys, no objects, loose types or a non-finite ``gt.npz``,
+calibrations that are not a pinhole matrix, and the options of ``sequence``,
+``bench``, ``track`` and ``compare`` at their edges. The contract of every bad
+case: exit 2, one ``deltafield: error:`` line naming the file or field, no
+traceback, nothing written (cases through ``render`` use test_bad_input's
+``run_bad``, which checks the same)."""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from deltafield.imageio import encode_exr, encode_png
+from helpers import write_json_scene, write_toml
+from test_bad_input import H, W, base, run_bad
+
+CAMERA_MATRIX_XML = ('<?xml version="1.0"?>\n<opencv_storage>\n<camera_matrix type_id="opencv-matrix">'
+                     "<rows>3</rows><cols>3</cols><dt>d</dt>\n<data>{}</data></camera_matrix>\n</opencv_storage>\n")
+PINHOLE = "56. 0. 31.5 0. 56. 23.5 0. 0. 1."
+
+
+def refused(cli, out: Path, *argv) -> str:
+    """Run a command that must refuse its input; check the contract; return the line."""
+    run = cli(*argv)
+    assert run.rc == 2, f"return code {run.rc}; stderr: {run.err!r}"
+    assert "Traceback" not in run.err and "Traceback" not in run.out
+    lines = run.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("deltafield: error: "), lines
+    assert not out.exists() or not any(out.iterdir()), sorted(p.name for p in out.iterdir())
+    return lines[0]
+
+
+def _with(doc_change) -> dict:
+    doc = base()
+    doc_change(doc)
+    return doc
+
+
+# -- images ------------------------------------------------------------------------------------
+
+def png_declaring(width: int, height: int) -> bytes:
+    """A PNG whose header declares width x height pixels (its data is a few bytes)."""
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(b"\x00" * 64))
+            + chunk(b"IEND", b""))
+
+
+HUGE_PNG = png_declaring(100_000, 100_000)  # 1e10 pixels: OpenCV raises rather than returning None
+
+
+def test_a_background_declaring_too_many_pixels(cli, tmp_path):
+    (tmp_path / "photo.png").write_bytes(HUGE_PNG)
+    line = run_bad(cli, tmp_path, write_toml(tmp_path, _with(lambda d: d.update(background={"image": "photo.png"}))))
+    assert "photo.png: not a readable image" in line and "CV_IO_MAX_IMAGE_PIXELS" in line
+
+
+def test_a_probe_declaring_too_many_pixels(cli, tmp_path):
+    (tmp_path / "probe.png").write_bytes(HUGE_PNG)
+    line = refused(cli, tmp_path / "out", "probe", tmp_path / "probe.png", "--out", tmp_path / "out")
+    assert "probe.png: not a readable image" in line
+
+
+def _calibration(tmp_path: Path, data: str = "100. 0. 31.5 0. 100. 23.5 0. 0. 1.") -> Path:
+    path = tmp_path / "calib.xml"
+    path.write_text(CAMERA_MATRIX_XML.format(data))
+    return path
+
+
+@pytest.mark.parametrize("which", ["photo", "pattern"])
+def test_track_images_declaring_too_many_pixels(cli, tmp_path, which):
+    (tmp_path / "huge.png").write_bytes(HUGE_PNG)
+    (tmp_path / "grey.png").write_bytes(encode_png(np.full((H, W, 3), 128, np.uint8)))
+    photo, marker = ("huge.png", "DICT_4X4_50:7") if which == "photo" else ("grey.png", str(tmp_path / "huge.png"))
+    line = refused(cli, tmp_path / "out", "track", tmp_path / photo, "--camera", _calibration(tmp_path),
+                   "--marker", marker, "--size", "0.05", "--out", tmp_path / "out")
+    assert "huge.png: " in line and "not a readable image" in line
+
+
+def _result_folder(folder: Path, delta: float = 0.03) -> Path:
+    folder.mkdir()
+    img = np.full((24, 32, 3), 0.3, np.float32)
+    for name in ("composite.exr", "mu.exr", "rho.exr"):
+        (folder / name).write_bytes(encode_exr(img))
+    (folder / "delta.exr").write_bytes(encode_exr(np.full((24, 32, 3), delta, np.float32)))
+    (folder / "mask.png").write_bytes(encode_png(np.zeros((24, 32), np.uint8)))
+    return folder
+
+
+def test_compare_with_a_mask_declaring_too_many_pixels(cli, tmp_path):
+    _result_folder(tmp_path / "ref")
+    (_result_folder(tmp_path / "cand") / "mask.png").write_bytes(HUGE_PNG)
+    line = refused(cli, tmp_path / "out", "compare", tmp_path / "ref", tmp_path / "cand",
+                   "--out", tmp_path / "out" / "scores.json")
+    assert "cand/mask.png: not a readable image" in line
+
+
+def test_compare_near_float32s_limit_gives_scores_without_warnings(cli, tmp_path):
+    """Deltas of +-3e38 are finite float32: their difference and means overflowed it."""
+    _result_folder(tmp_path / "ref", delta=-3e38)
+    _result_folder(tmp_path / "cand", delta=3e38)
+    run = cli("compare", tmp_path / "ref", tmp_path / "cand")
+    assert run.rc == 0 and run.err == "", run.err
+    assert json.loads(run.out)["relative_delta_error"] == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "folder"])
+def test_a_background_that_is_not_a_regular_file(cli, tmp_path, kind):
+    photo = tmp_path / "photo.png"
+    os.mkfifo(photo) if kind == "fifo" else photo.mkdir()
+    line = run_bad(cli, tmp_path, write_toml(tmp_path, _with(lambda d: d.update(background={"image": "photo.png"}))))
+    assert str(photo) in line and ("not a regular file" if kind == "fifo" else "is a folder") in line
+
+
+# -- mesh files ----------------------------------------------------------------------------------
+
+TRIANGLE = [(0.0, 0.0, 0.0), (0.1, 0.0, 0.0), (0.0, 0.1, 0.0)]
+PLY_HEADER = ("ply\nformat {} 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+              "element face 1\nproperty list uchar int vertex_indices\nend_header\n")
+
+
+def _ascii_ply(face) -> bytes:
+    rows = "".join(" ".join(map(str, v)) + "\n" for v in TRIANGLE)
+    return (PLY_HEADER.format("ascii") + rows + "3 " + " ".join(map(str, face)) + "\n").encode()
+
+
+def _binary_ply(face) -> bytes:
+    return (PLY_HEADER.format("binary_little_endian").encode() + np.array(TRIANGLE, "<f4").tobytes() + b"\x03"
+            + np.array(face, "<i4").tobytes())
+
+
+def _gltf(folder: Path, face) -> bytes:
+    (folder / "buffer.bin").write_bytes(np.array(TRIANGLE, "<f4").tobytes() + np.array(face, "<u2").tobytes())
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+           "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+           "buffers": [{"uri": "buffer.bin", "byteLength": 42}],
+           "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 36},
+                           {"buffer": 0, "byteOffset": 36, "byteLength": 6}],
+           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+                          "min": [0, 0, 0], "max": [0.1, 0.1, 0]},
+                         {"bufferView": 1, "componentType": 5123, "count": 3, "type": "SCALAR"}]}
+    return json.dumps(doc).encode()
+
+
+@pytest.mark.parametrize("name,make,what", [
+    ("flat.obj", lambda f: b"v 0 0\nv 1 0\nv 0 1\nf 1 2 3\n", "vertices need 3 coordinates"),
+    ("past.ply", lambda f: _ascii_ply((0, 1, 7)), "face 0 refers to vertex 7"),
+    ("negative.ply", lambda f: _ascii_ply((0, 1, -1)), "face 0 refers to vertex -1"),
+    ("binary.ply", lambda f: _binary_ply((0, 1, 2_000_000_000)), "face 0 refers to vertex 2000000000"),
+    ("past.gltf", lambda f: _gltf(f, (0, 1, 9)), "face 0 refers to vertex 9"),
+])
+def test_malformed_mesh_arrays(cli, tmp_path, name, make, what):
+    (tmp_path / name).write_bytes(make(tmp_path))
+    line = run_bad(cli, tmp_path, write_toml(tmp_path, _with(
+        lambda d: d["synthetic"].__setitem__(0, {"name": "m", "mesh": name}))))
+    assert f"synthetic[0].mesh: {tmp_path / name}: " in line and what in line
+
+
+def test_a_mesh_material_overflowing_float_is_named(cli, tmp_path):
+    """trimesh's parse of ``Kd 1e308`` overflows: once a stray warning line and a render."""
+    (tmp_path / "m.mtl").write_text("newmtl m\nKd 1e308 0.5 0.5\n")
+    (tmp_path / "m.obj").write_text("mtllib m.mtl\nusemtl m\nv 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nf 1 2 3\n")
+    line = run_bad(cli, tmp_path, write_toml(tmp_path, _with(
+        lambda d: d["synthetic"].__setitem__(0, {"name": "m", "mesh": "m.obj", "albedo": "mesh"}))))
+    assert f"synthetic[0].mesh: cannot read mesh {tmp_path / 'm.obj'}" in line and "beyond float range" in line
+
+
+def test_a_degenerate_mesh_file_is_named(cli, tmp_path):
+    (tmp_path / "speck.obj").write_text("v 0 0 0\nv 0 0 0\nv 0 0 0\nf 1 2 3\n")
+    line = run_bad(cli, tmp_path, write_toml(tmp_path, _with(
+        lambda d: d["real"].__setitem__(1, {"name": "speck", "mesh": "speck.obj"}))))
+    assert str(tmp_path / "speck.obj") in line and "mesh 'speck' has no area" in line
+
+
+def test_a_gt_scene_mesh_out_of_range_is_named(cli, tmp_path):
+    (tmp_path / "past.ply").write_bytes(_ascii_ply((0, 1, 5)))
+    real = [{"name": "floor", "type": "quad", "size": [1.0, 1.0], "object_to_world": np.eye(4).tolist(),
+             "albedo": [0.5, 0.5, 0.5]},
+            {"type": "mesh", "file": "past.ply", "object_to_world": np.eye(4).tolist(), "albedo": [0.5, 0.5, 0.5]}]
+    line = refused(cli, tmp_path / "out", "render", write_json_scene(tmp_path, real=real), "--out", tmp_path / "out")
+    assert "real[1].file: " in line and "past.ply: face 0 refers to vertex 5" in line
+
+
+@pytest.mark.parametrize("last_row", [[1.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 2.0]])
+def test_object_to_world_must_be_affine(cli, tmp_path, last_row):
+    doc = base()
+    doc["synthetic"][0]["object_to_world"][3] = last_row
+    line = run_bad(cli, tmp_path, write_toml(tmp_path, doc))
+    assert "synthetic[0].object_to_world: last row must be [0, 0, 0, 1]" in line
+
+
+# -- scene files ---------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", ["scene.toml", "scene.json"])
+def test_a_byte_order_mark_is_read_as_utf8(tmp_path, name):
+    """Editors on Windows write one; the file is UTF-8 all the same."""
+    from deltafield.scene.loader import load_scene
+
+    path = write_json_scene(tmp_path) if name.endswith(".json") else write_toml(tmp_path, base())
+    plain = load_scene(path, background=None)
+    path.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())
+    marked = load_scene(path, background=None)
+    assert np.array_equal(marked.camera.world_to_camera, plain.camera.world_to_camera)
+    assert [m.name for m in marked.real + marked.synthetic] == [m.name for m in plain.real + plain.synthetic]
+
+
+def test_a_scene_file_that_is_a_fifo(cli, tmp_path):
+    path = tmp_path / "scene.toml"
+    os.mkfifo(path)
+    line = run_bad(cli, tmp_path, path)  # opening it to read would wait for a writer
+    assert str(path) in line and "not a regular file" in line
+
+
+def test_a_gt_scene_nested_too_deeply(cli, tmp_path):
+    path = tmp_path / "scene.json"
+    path.write_text('{"camera": ' + "[" * 100_000 + "]" * 100_000 + "}")
+    line = run_bad(cli, tmp_path, path)
+    assert str(path) in line and "nested too deeply" in line
+
+
+@pytest.mark.parametrize("edit,key", [
+    (lambda text: text[:-1] + ', "lights": []}', "lights"),
+    (lambda text: text.replace('"fx": 30.0', '"fx": 30.0, "fx": 31.0'), "fx"),
+])
+def test_a_gt_scene_key_given_twice(cli, tmp_path, edit, key):
+    path = write_json_scene(tmp_path)
+    path.write_text(edit(path.read_text()))
+    line = run_bad(cli, tmp_path, path)
+    assert str(path) in line and f"key '{key}' appears twice" in line
+
+
+def test_a_gt_scene_without_objects(cli, tmp_path):
+    path = write_json_scene(tmp_path, real=[], synthetic=[])
+    line = run_bad(cli, tmp_path, path)
+    assert str(path) in line and "no objects" in line
+
+
+@pytest.mark.parametrize("cutoff", ["40", True])
+def test_a_gt_scene_spot_cone_is_a_finite_number(cli, tmp_path, cutoff):
+    spot = {"type": "spot", "position": [0.0, 1.0, 0.0], "direction": [0.0, -1.0, 0.0], "intensity": [1.0, 1.0, 1.0],
+            "cutoff_angle_deg": cutoff, "falloff_start_deg": 0.0}
+    line = run_bad(cli, tmp_path, write_json_scene(tmp_path, lights=[spot]))
+    assert "lights[0].cutoff_angle_deg" in line
+
+
+@pytest.mark.parametrize("mu,what", [
+    (np.full((24, 32, 3), np.nan, np.float32), "NaN or Inf"),
+    (np.full((24, 32, 3), np.inf, np.float32), "NaN or Inf"),
+    (np.full((24, 32, 3), 1e39), "beyond float32"),  # finite float64, Inf as float32
+    (np.zeros((24, 32, 3), np.complex64), "complex64"),
+    (np.full((24, 32, 3), "a"), "<U1"),
+])
+def test_a_gt_npz_background_is_finite_real_numbers(cli, tmp_path, mu, what):
+    np.savez(tmp_path / "gt.npz", mu=mu)
+    line = run_bad(cli, tmp_path, write_json_scene(tmp_path))
+    assert str(tmp_path / "gt.npz") in line and what in line
+
+
+def test_a_probe_light_whose_image_is_a_folder(cli, tmp_path):
+    (tmp_path / "sky.hdr").mkdir()
+    line = run_bad(cli, tmp_path, write_toml(tmp_path, _with(
+        lambda d: d.update(lights=[{"type": "probe", "path": "sky.hdr", "model": "latlong"}]))))
+    assert "lights[0].path" in line and "sky.hdr is not a file" in line
+
+
+# -- calibrations --------------------------------------------------------------------------------
+
+def _calibrated_scene(tmp_path: Path, data: str) -> Path:
+    doc = base()
+    del doc["camera"]["intrinsics"]
+    doc["camera"]["calibration"] = "calib.xml"
+    (tmp_path / "calib.xml").write_text(CAMERA_MATRIX_XML.format(data))
+    return write_toml(tmp_path, doc)
+
+
+@pytest.mark.parametrize("data", ["56. 0. 31.5 0. 56. 23.5 1. 1. 5.", "56. 0. 31.5 3. 56. 23.5 0. 0. 1."])
+def test_a_camera_matrix_that_is_not_a_pinhole(cli, tmp_path, data):
+    line = run_bad(cli, tmp_path, _calibrated_scene(tmp_path, data))
+    assert "calib.xml: camera matrix must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]]" in line
+
+
+def test_a_camera_matrix_with_skew_is_refused_for_a_render(cli, tmp_path):
+    line = run_bad(cli, tmp_path, _calibrated_scene(tmp_path, PINHOLE.replace("56. 0.", "56. 5.", 1)))
+    assert "calib.xml: camera matrix has a skew" in line and "camera.calibration" in line
+
+
+# -- command options -----------------------------------------------------------------------------
+
+def test_sequence_names_its_reference_depth_option(cli, tmp_path):
+    line = refused(cli, tmp_path / "out", "sequence", write_toml(tmp_path, base()), "--orbit-light", "30",
+                   "--frames", "2", "--reference-spp", "1", "--reference-max-depth", "0", "--out", tmp_path / "out")
+    assert line.startswith("deltafield: error: --reference-max-depth: ")
+
+
+def test_bench_refuses_a_frame_count_that_would_run_for_hours(cli, tmp_path):
+    line = refused(cli, tmp_path / "out", "bench", write_toml(tmp_path, base()), "--frames", "1000000000")
+    assert line.startswith("deltafield: error: --frames: at most ")
+
+
+def test_track_refuses_a_marker_below_a_millimetre(cli, tmp_path):
+    (tmp_path / "photo.png").write_bytes(encode_png(np.full((H, W, 3), 128, np.uint8)))
+    line = refused(cli, tmp_path / "out", "track", tmp_path / "photo.png", "--camera", _calibration(tmp_path),
+                   "--marker", "DICT_4X4_50:7", "--size", "1e-300", "--out", tmp_path / "out")
+    assert "marker size" in line and "not plausible" in line
+
+
+def test_an_image_is_read_as_what_it_holds_not_as_its_name_says(tmp_path):
+    """A PNG named .hdr holds 8-bit sRGB: 255 is a radiance of 1, not 255."""
+    from deltafield.imageio import read_image_linear
+
+    (tmp_path / "photo.hdr").write_bytes(encode_png(np.full((4, 4, 3), 255, np.uint8)))
+    np.testing.assert_allclose(read_image_linear(tmp_path / "photo.hdr"), 1.0)
