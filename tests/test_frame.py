@@ -16,6 +16,17 @@ from deltafield.scene.shapes import box_mesh
 from helpers import SMALL, TINY, demo, fresh_images, render, small_demo, translation
 
 
+def _floor_and_box(floor_edge_m, name, box_size_m, height_m):
+    """A square floor (albedo 0.5) at y = 0 and a box of that albedo centred height_m above it."""
+    from deltafield.scene.shapes import quad_mesh
+
+    v, f = quad_mesh(floor_edge_m, floor_edge_m)
+    m = np.eye(4)
+    m[1, 3] = height_m
+    return (MeshInstance("floor", v, f, np.eye(4), np.full(3, 0.5)),
+            MeshInstance(name, *box_mesh(*box_size_m), m, np.full(3, 0.5)))
+
+
 def _frame(scene, ctx):
     renderer, images = render(scene, ctx)
     return renderer, images, renderer.read("gbuffer.pos_id")
@@ -138,14 +149,8 @@ def _plate_scene(steps, method, elevation_deg=50.0):
     """A 0.6 m square plate 0.15 m above a floor (albedo 0.5), a directional light."""
     from deltafield.scene.demo import look_at_world_to_camera
     from deltafield.scene.model import DirectionalLight, Scene
-    from deltafield.scene.shapes import quad_mesh
 
-    v, f = quad_mesh(2.0, 2.0)
-    floor = MeshInstance("floor", v, f, np.eye(4), np.full(3, 0.5))
-    bv, bf = box_mesh(0.6, 0.02, 0.6)
-    m = np.eye(4)
-    m[1, 3] = 0.15
-    plate = MeshInstance("plate", bv, bf, m, np.full(3, 0.5))
+    floor, plate = _floor_and_box(2.0, "plate", (0.6, 0.02, 0.6), 0.15)
     e = np.radians(elevation_deg)
     travel = -np.array([np.cos(e), np.sin(e), 0.0])
     k = np.array([[100.0, 0, 49.5], [0, 100.0, 37.0], [0, 0, 1]])
@@ -400,3 +405,28 @@ def test_a_far_wide_spots_map_covers_the_volume_not_its_whole_cone():
     assert view.texel_tan_size < 0.2 * 2.0 * np.tan(np.radians(60.0)) / 256
     inside = SpotLight(np.array([0.0, 0.1, 0.0]), np.array([0.0, -1.0, 0.0]), np.ones(3), 50.0, 60.0)
     assert spot_view(inside, lo, hi, lo, hi, 256).texel_tan_size == pytest.approx(2.0 * np.tan(np.radians(60.0)) / 256)
+
+
+def test_a_thin_blocker_under_a_wide_light_leaves_no_hard_line(ctx):
+    """A 4 mm rod 20 cm above the floor under a 20-degree light from straight above
+    hides about 4 % of the light's disc from the floor beneath it. The soft test's
+    16 blocker taps spread over a disc centimetres wide and all miss the rod at
+    most receivers; those once took the plain test, a black line 4 mm wide under
+    the rod. The receiver's own texel now counts as a blocker candidate."""
+    from deltafield.scene.demo import look_at_world_to_camera
+    from deltafield.scene.model import DirectionalLight, Scene
+
+    floor, rod = _floor_and_box(1.0, "rod", (0.3, 0.004, 0.004), 0.2)
+    light = DirectionalLight(np.array([0.0, -1.0, 0.0]), np.full(3, 3.0), 20.0)
+    k = np.array([[300.0, 0, 79.5], [0, 300.0, 59.5], [0, 0, 1]])
+    camera = Camera(160, 120, k, np.zeros(5), look_at_world_to_camera((0.0, 0.6, 0.25), (0.0, 0.0, 0.0)))
+    scene = Scene(camera, np.full((120, 160, 3), 1.0, np.float32), [floor], [rod], [light],
+                  Settings(rsm_resolution=512, lpv_resolution=16, method="dr"))
+    renderer, images, pos_id = _frame(scene, ctx)
+    p = pos_id[..., :3]
+    under = (np.abs(p[..., 1]) < 1e-4) & (pos_id[..., 3] == 1) & (np.abs(p[..., 2]) < 0.004) \
+        & (np.abs(p[..., 0]) < 0.1) & ~images.mask
+    assert under.sum() > 10
+    e_rho, e_mu = renderer.read("direct_irradiance")[..., 0], renderer.read("direct_irradiance_mu")[..., 0]
+    assert (e_mu[under] > 0).all()
+    assert (e_rho[under] / e_mu[under]).min() > 0.8

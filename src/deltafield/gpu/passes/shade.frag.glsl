@@ -49,10 +49,22 @@ layout(location = 1) out vec4 out_irradiance_mu;
 #endif
 
 #if SOFT_SHADOWS
-// Tap i of count on the unit disc: a golden-angle spiral, the same every frame.
+// The pixel's turn of the tap pattern (radians): a fixed hash of its position
+// on screen, spread evenly over neighbouring pixels. Set once in main().
+float pixel_turn = 0.0;
+
+float pixel_angle(vec2 frag) {
+    return 6.28318531 * fract(52.9829189 * fract(dot(frag, vec2(0.06711056, 0.00583715))));
+}
+
+// Tap i of count on the unit disc: a golden-angle spiral, turned by the pixel's
+// own angle (pixel_turn). One pattern for every pixel puts shifted copies of a
+// blocker's outline into the penumbra, one per tap (contours that follow the
+// blocker's shape); turned per pixel, they become fine grain. The same every
+// frame and every run.
 vec2 disc_tap(int i, int count) {
     float r = sqrt((float(i) + 0.5) / float(count));
-    float a = float(i) * 2.39996323;
+    float a = float(i) * 2.39996323 + pixel_turn;
     return r * vec2(cos(a), sin(a));
 }
 
@@ -72,8 +84,12 @@ vec2 depth_slope(vec3 n) {
 vec2 blocker_search(vec3 coord, vec2 slope, sampler2D depth_raw) {
     // A blocker at depth d (metres in front of the receiver) shades within d tan a of it.
     float search_m = min(coord.z * u_depth_span_m * u_tan_radius, MAX_SEARCH_SHARE * u_map_size_m);
-    float blocker_sum = 0.0;
-    int blockers = 0;
+    // The receiver's own texel first: a receiver the plain test finds shadowed has
+    // a blocker, even where the disc's taps all miss a thin one.
+    float centre = textureLod(depth_raw, coord.xy, 0.0).r;
+    bool blocked = centre < coord.z;
+    float blocker_sum = blocked ? centre : 0.0;
+    int blockers = blocked ? 1 : 0;
     for (int i = 0; i < BLOCKER_TAPS; ++i) {
         vec2 offset_m = search_m * disc_tap(i, BLOCKER_TAPS);
         float plane = coord.z + dot(slope, offset_m) / u_depth_span_m;
@@ -126,6 +142,9 @@ bool map_coord(vec3 pos_world, vec3 n, vec3 towards_light, float cos_in, out vec
 
 void main() {
     ivec2 st = ivec2(gl_FragCoord.xy);
+#if SOFT_SHADOWS
+    pixel_turn = pixel_angle(floor(gl_FragCoord.xy));
+#endif
     out_irradiance = vec4(0.0);
 #if SHADE_PAIR
     out_irradiance_mu = vec4(0.0);
