@@ -206,7 +206,8 @@ def trace_pair(origin_world, direction, omega: float, volumes: dict, origin_grid
     origin_cell = (np.asarray(origin_world, dtype=np.float64) - origin_grid) / s
     t_in, t_out = box_entry(origin_cell, d, n)
     # A receiver outside the volume starts where its cone enters it (or not at all).
-    t = max(start_cells, t_in + ENTRY_CELLS) * s if t_in < t_out else np.inf
+    enters = t_in < t_out
+    t = max(start_cells, t_in + ENTRY_CELLS) * s
     sqrt_omega = np.sqrt(omega)
     if not receiver_is_object and t_in < 0.0:
         # O's own light from nearer than the cones start, one cell a step (module doc).
@@ -217,9 +218,9 @@ def trace_pair(origin_world, direction, omega: float, volumes: dict, origin_grid
                 break
             rho = rho + lobe_intensity(sample(volumes["emission_object"], cell, 0.0), toward) / s ** 2
             t_near += 1.0
-    while t_real >= T_MIN:
+    while enters and t_real >= T_MIN:
         cell = origin_cell + t / s * d
-        if not np.all(np.isfinite(cell)) or np.any(cell < 0.0) or np.any(cell >= n):
+        if np.any(cell < 0.0) or np.any(cell >= n):
             break
         lod, share = cone_level(t * sqrt_omega, s), 1.0
         if lod > top_lod:

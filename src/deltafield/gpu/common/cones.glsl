@@ -88,7 +88,8 @@ void cone_trace_pair(vec3 x, vec3 n, bool object_receiver, out vec3 e_rho, out v
         float t_real = 1.0, t_object = 1.0;
         // A receiver outside the volume starts where its cone enters it (or not at all).
         vec2 span = box_entry(origin_cell, d, n_cells);
-        float t = span.x < span.y ? max(u_start_cells, span.x + ENTRY_CELLS) * s : 1e30;
+        bool enters = span.x < span.y;
+        float t = max(u_start_cells, span.x + ENTRY_CELLS) * s;
 #if CONE_EMISSION
         // O's own light from nearer than the cones start, one cell a step (the
         // start keeps a receiver from reading its own surface, which O's cells
@@ -103,7 +104,7 @@ void cone_trace_pair(vec3 x, vec3 n, bool object_receiver, out vec3 e_rho, out v
             }
         }
 #endif
-        while (t_real >= T_MIN) {
+        while (enters && t_real >= T_MIN) {
             vec3 cell = origin_cell + (t / s) * d;
             if (any(lessThan(cell, vec3(0.0))) || any(greaterThanEqual(cell, vec3(n_cells)))) break;
             // The whole mip level nearest the footprint, and a step of its cell
