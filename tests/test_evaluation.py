@@ -163,6 +163,9 @@ class FakeRenderer:
     def __init__(self, name, totals, calls):
         self.name, self.totals, self.calls, self.detail = name, list(totals), calls, {}
 
+    def forget_light_side(self):
+        self.calls.append("forget")
+
     def render_frame(self):
         self.calls.append(self.name)
         total = self.totals.pop(0)
@@ -175,7 +178,7 @@ def test_timing_takes_the_best_and_the_median_frame_in_turns():
     renderers = {"dlpv": FakeRenderer("dlpv", [99, 9, 5, 7, 30], calls),
                  "dir": FakeRenderer("dir", [99, 99, 20, 12, 11], calls)}
     timings = time_in_turns(renderers, frames=3, warmup=2)
-    assert calls == ["dlpv", "dir"] * 5  # round after round
+    assert calls == ["forget", "dlpv", "forget", "dir"] * 5  # round after round, whole frames
     dlpv, dir_ = timings["dlpv"], timings["dir"]
     assert (dlpv.best_ms, dlpv.median_ms, dlpv.best) == (5, 7, 0)
     assert dlpv.best_stages_ms == dict.fromkeys(STAGES, 0.0) | {"rsm": 4.0, "composite": 1.0}
@@ -184,6 +187,14 @@ def test_timing_takes_the_best_and_the_median_frame_in_turns():
     assert dir_.best_detail == {"readback_ms": 1.0, "sampling_ms": 0.5} and dlpv.cpu_ms == [0.0] * 3
     one = time_frames(FakeRenderer("dr", [3, 2, 1], []), frames=2, warmup=1)
     assert (one.best_ms, one.median_ms) == (1, 1.5)
+
+
+def test_camera_only_frames_time_the_camera_side_alone(ctx):
+    with open_renderer(configured(tiny_scene(), "dvct", **TINY), ctx) as renderer:
+        whole = time_frames(renderer, frames=3, warmup=1)
+        camera = time_frames(renderer, frames=3, warmup=1, camera_only=True)
+    assert all(f["rsm"] > 0 and f["inject"] > 0 for f in whole.frames)
+    assert all(f["rsm"] == 0 and f["inject"] == 0 and f["composite"] > 0 for f in camera.frames)
 
 
 @pytest.mark.parametrize("method, setting", [("dr", {}), ("dir", {"vpls": 16}), ("dlpv", {"steps": 4})])

@@ -147,8 +147,10 @@ def _moved_camera(camera, shift_m=(0.03, -0.02, 0.01), focal=1.0):
                                distortion=np.array([-0.2, 0.05, 0.0, 0.0, 0.0]) if focal != 1.0 else camera.distortion)
 
 
-def _frame(renderer) -> tuple[bytes, bytes]:
-    renderer.render_frame()
+def _frame(renderer, stages=None) -> tuple[bytes, bytes]:
+    timings = renderer.render_frame()
+    if stages is not None:
+        stages.append(timings)
     images = renderer.images()
     return images.composite.tobytes(), images.mask.tobytes()
 
@@ -160,13 +162,57 @@ def test_a_frame_through_set_camera_is_the_frame_of_a_fresh_renderer(ctx, method
     scene = tiny_demo(method=method)
     photo = np.random.default_rng(1).uniform(0.1, 0.9, scene.background_rgb.shape).astype(np.float32)
     for camera in (_moved_camera(scene.camera), _moved_camera(scene.camera, focal=1.1)):  # pose; intrinsics + lens
+        stages = []
         with open_renderer(scene, ctx) as reused:
             first = _frame(reused)
             reused.set_camera(camera, photo)
-            moved = _frame(reused)
+            moved = _frame(reused, stages)
+            keeps = reused.keeps_light_side
         with open_renderer(dataclasses.replace(scene, camera=camera, background_rgb=photo), ctx) as fresh:
             assert _frame(fresh) == moved
         assert moved != first
+        # Only the camera changed: the light side (each light's maps, the volumes) was reused.
+        assert (stages[0]["rsm"] == 0.0) == keeps and keeps == (method != "dir")
+
+
+@pytest.mark.parametrize("lighting", ["two lights, dvct", "two lights, dlpv_sm", "environment, dvct"])
+def test_kept_maps_serve_camera_moves_and_not_new_lights(ctx, tmp_path, lighting):
+    """Two lights (each its own shadow maps, kept), or an environment light's
+    compact sources and surfels: a camera-only frame is a fresh renderer's, and
+    the frame after new lights is too (no stale maps)."""
+    from deltafield.methods import open_renderer
+
+    if lighting.startswith("environment"):
+        from deltafield.scene.loader import load_scene
+        from test_environment import _toml_scene, sky_with_sun, write_hdr
+
+        write_hdr(tmp_path / "sky.hdr", sky_with_sun(32, 64, sky=0.05, sun=(400.0, 380.0, 350.0), row=8, col=40))
+        scene = load_scene(_toml_scene(tmp_path))
+        new_lights = ([], scene.environment.rotated(90.0))
+        relit_scene = {"lights": [], "environment": new_lights[1]}
+    else:
+        scene = tiny_demo(method=lighting.split(", ")[1])
+        travel = np.array([0.6, -0.6, -0.53]) / np.linalg.norm([0.6, -0.6, -0.53])
+        scene.lights = [scene.lights[0], dataclasses.replace(scene.lights[0], direction_world=travel)]
+        new_lights = (scene.lights[1:],)
+        relit_scene = {"lights": scene.lights[1:]}
+    photo = np.random.default_rng(2).uniform(0.1, 0.9, scene.background_rgb.shape).astype(np.float32)
+    scene = dataclasses.replace(scene, background_rgb=photo, render_background=False)
+    camera = _moved_camera(scene.camera)
+    with open_renderer(scene, ctx) as reused:
+        _frame(reused)
+        reused.set_camera(camera, photo)
+        stages = []
+        moved = _frame(reused, stages)
+        assert stages[0]["rsm"] == 0.0
+        reused.set_lights(*new_lights)
+        relit = _frame(reused)
+    moved_scene = dataclasses.replace(scene, camera=camera)
+    with open_renderer(moved_scene, ctx) as fresh:
+        assert _frame(fresh) == moved
+    with open_renderer(dataclasses.replace(moved_scene, **relit_scene), ctx) as fresh:
+        assert _frame(fresh) == relit
+    assert relit != moved
 
 
 def test_set_camera_renders_a_photo_that_is_a_render_of_the_real_scene(ctx):

@@ -67,6 +67,8 @@ def benchmark(scene: Scene, frames: int = 30, warmup: int = 3) -> dict:
         timing = time_frames(renderer, frames, warmup)
         record = timings_record(renderer.renderer, scene.settings, timing.median_stages_ms)
         record["total_ms"] = round(timing.median_ms, 4)
+        # Frames after which only the camera moved (footage): the light side reused.
+        record["camera_only_ms"] = round(time_frames(renderer, frames, 1, camera_only=True).median_ms, 4)
         record["frames"] = frames
         record["resolution"] = [scene.camera.width, scene.camera.height]
         record["static_ms"] = {"lpv_mu": round(renderer.static_ms, 4)}

@@ -149,9 +149,14 @@ def gpu_objects(scene) -> dict[str, int]:
     second_bounce = (3 * bounce_side ** 2 * RGBA32F + 2 * bounce_side ** 2 * (4 * RGBA32F + DEPTH) + 3 * F32
                      if method == "dvct" and getattr(s, "dvct_real_radiance", "model") == "model"
                      and getattr(s, "dvct_real_bounces", 1) == 2 else 0)
+    from .methods.registry import get_method
+
+    # Each light's two depth maps, kept for frames after which only the camera moves.
+    kept_depths = 2 * texels * DEPTH * light_count(scene) if get_method(method).renderer.keeps_light_side else 0
     parts = {
         "meshes": meshes,
         "RSMs of rho and mu (one pair, reused by every light)": 2 * texels * (4 * RGBA32F + DEPTH),
+        "each light's shadow maps, kept": kept_depths,
         # G-buffer; direct irradiance of rho and mu and the composite; photo (RGB) and lens remap (RG)
         "camera targets": gbuffer + pixels * (3 * RGBA32F + 3 * F32 + 2 * F32),
         # Made and freed again, never two at once: the real scene's G-buffer while the panels

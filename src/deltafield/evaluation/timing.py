@@ -69,24 +69,33 @@ class Timing:
         return statistics.median(t - c for t, c in zip(self.totals_ms, self.cpu_ms))
 
 
-def time_in_turns(renderers: Mapping[Hashable, object], frames: int, warmup: int) -> dict[Hashable, Timing]:
+def time_in_turns(renderers: Mapping[Hashable, object], frames: int, warmup: int,
+                  camera_only: bool = False) -> dict[Hashable, Timing]:
     """Time ``frames`` frames of every renderer after ``warmup`` untimed ones,
     in turns (round after round, every renderer once, in the mapping's order),
-    so that the load of a shared machine falls on all of them alike."""
+    so that the load of a shared machine falls on all of them alike. Whole
+    frames, as if O moved before each; ``camera_only``: frames after which only
+    the camera changed, which reuse their light side (footage)."""
     if frames < 1:
         raise ValueError(f"at least one timed frame is needed, got {frames}")
+
+    def frame(renderer):
+        if not camera_only:
+            renderer.forget_light_side()
+        return renderer.render_frame()
+
     for _ in range(warmup):
         for renderer in renderers.values():
-            renderer.render_frame()
+            frame(renderer)
     runs: dict[Hashable, list] = {k: [] for k in renderers}
     details: dict[Hashable, list] = {k: [] for k in renderers}
     for _ in range(frames):
         for k, renderer in renderers.items():
-            runs[k].append(renderer.render_frame())
+            runs[k].append(frame(renderer))
             details[k].append(dict(renderer.detail))
     return {k: Timing(tuple(runs[k]), tuple(details[k])) for k in renderers}
 
 
-def time_frames(renderer, frames: int = 7, warmup: int = 2) -> Timing:
+def time_frames(renderer, frames: int = 7, warmup: int = 2, camera_only: bool = False) -> Timing:
     """Time ``frames`` frames of one renderer after ``warmup`` untimed ones."""
-    return time_in_turns({0: renderer}, frames, warmup)[0]
+    return time_in_turns({0: renderer}, frames, warmup, camera_only)[0]

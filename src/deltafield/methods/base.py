@@ -83,6 +83,11 @@ class Renderer:
     # lights (median cut) at set-up; True: the method reads scene.environment itself
     # (what split_environment leaves of it).
     reads_environment: ClassVar[bool] = False
+    # True: the light side of a frame (each light's maps and the method's volumes:
+    # light_side, end_light_side) depends only on the lights, the real scene and
+    # O, and a frame after which only the camera changed reuses it (footage: a new
+    # pose every frame), the same to the bit; each light keeps its shadow maps.
+    keeps_light_side: ClassVar[bool] = False
 
     def split_environment(self, environment) -> tuple[list, object | None]:
         """(directional lights, the environment the method reads, or None): by
@@ -130,6 +135,12 @@ class Renderer:
         size = (scene.camera.width, scene.camera.height)
         self.rsm_rho = self.rsm_pass.make_targets(s.rsm_resolution, "rho")
         self.rsm_mu = self.rsm_pass.make_targets(s.rsm_resolution, "mu")
+        self._rsm_pair = (self.rsm_rho, self.rsm_mu)
+        self._light_maps: list = []  # per light, keeps_light_side: (rho, mu) with their own depth
+        self._light_side_current = False
+        if self.keeps_light_side:
+            for index in range(len(scene.lights)):
+                self._maps_of_light(index)
         self.gbuffer = self.gbuffer_pass.make_targets(size, "rho")
         self.direct_tex, self.direct_fbo = self.shade_pass.make_target(size)
         self.direct_mu_tex, self.direct_mu_fbo = self.shade_pass.make_target(size, "direct_irradiance_mu")
@@ -194,10 +205,28 @@ class Renderer:
         """Before the lights of a frame."""
 
     def light_passes(self, stage, index: int, light, view) -> None:
-        """One light's work after its RSMs (``self.rsm_rho``, ``self.rsm_mu``)."""
+        """One light's work after its RSMs (``self.rsm_rho``, ``self.rsm_mu``): by
+        default its light side, then its camera side."""
+        self.light_side(stage, index, light, view)
+        self.camera_side(stage, index, light, view)
+
+    def light_side(self, stage, index: int, light, view) -> None:
+        """What of one light's work does not depend on the camera (e.g. injection)."""
+
+    def camera_side(self, stage, index: int, light, view) -> None:
+        """What of one light's work does (e.g. shading the G-buffer with its maps,
+        which are in place: the colour targets only on a frame that made them)."""
 
     def end_lights(self, stage) -> None:
-        """After every light, before the composite."""
+        """After every light, before the composite: the light side, then the camera side."""
+        self.end_light_side(stage)
+        self.end_camera_side(stage)
+
+    def end_light_side(self, stage) -> None:
+        """After every light, what does not depend on the camera (e.g. the volumes)."""
+
+    def end_camera_side(self, stage) -> None:
+        """After every light, what does (e.g. a gather at the G-buffer)."""
 
     def relight_real_scene(self, gbuffer_mu) -> None:
         """Prepare the delta's inputs at the real scene's own G-buffer (the
@@ -229,20 +258,45 @@ class Renderer:
         with stage("gbuffer"):
             self.gbuffer_pass.run(meshes=self.real + self.synthetic, clip_from_world=self.clip_from_world,
                                   camera_centre_world=self.scene.camera.centre_world, gbuffer=self.gbuffer)
-        self.begin_frame(stage)
+        reuse = self.keeps_light_side and self._light_side_current
+        if not reuse:
+            self.begin_frame(stage)
         for index, (light, view) in enumerate(zip(self.scene.lights, self.views)):
+            if self.keeps_light_side:
+                self.rsm_rho, self.rsm_mu = self._maps_of_light(index)
+            if reuse:
+                self.camera_side(stage, index, light, view)
+                continue
             with stage("rsm"):
                 self.rsm_pass.run(meshes=self.real + self.synthetic, light=light, view=view, rsm=self.rsm_rho)
                 self.rsm_pass.run(meshes=self.real, light=light, view=view, rsm=self.rsm_mu)
             self.light_passes(stage, index, light, view)
+        self.rsm_rho, self.rsm_mu = self._rsm_pair  # what set-up and the panels draw into
         if not self.scene.lights:
             self._clear_direct(self.direct_fbo, self.direct_mu_fbo)
-        self.end_lights(stage)
+        if reuse:
+            self.end_camera_side(stage)
+        else:
+            self.end_lights(stage)
         with stage("composite"):
             self.composite("composite", self.gbuffer)
+        self._light_side_current = self.keeps_light_side
         timings = self.fold_stages(stage)
         check_gl_error(self.ctx, f"{self.method} frame")
         return timings
+
+    def forget_light_side(self) -> None:
+        """Make the next frame do its light side again, as if O had moved (the
+        benchmarks time whole frames)."""
+        self._light_side_current = False
+
+    def _maps_of_light(self, index: int):
+        """Light ``index``'s RSM pair: the shared colour targets, its own depth."""
+        while len(self._light_maps) <= index:
+            k = len(self._light_maps)
+            self._light_maps.append(tuple(self.rsm_pass.make_targets_sharing_colour(rsm, f"{label}.light{k}")
+                                          for rsm, label in zip(self._rsm_pair, ("rho", "mu"))))
+        return self._light_maps[index]
 
     def fold_stages(self, stage: StageTimer) -> dict[str, float]:
         """The frame's milliseconds per stage of STAGES."""
@@ -440,6 +494,7 @@ class Renderer:
     def change_real_scene(self, lights=None, albedos: dict[int, np.ndarray] | None = None) -> None:
         """New lights and/or real albedos, then what depends on them rebuilt
         once: the static part, and the photo where it is a render of the real scene."""
+        self._light_side_current = False
         if lights is not None:
             self.scene.lights = list(lights)
             self.views = self._views()
@@ -466,8 +521,9 @@ class Renderer:
         self.release_method()
         for mesh in self.real + self.synthetic:
             mesh.release()
-        for targets in (self.rsm_rho, self.rsm_mu, self.gbuffer):
+        for targets in (*self._rsm_pair, *(rsm for pair in self._light_maps for rsm in pair), self.gbuffer):
             targets.release()
+        self._light_maps = []
         for obj in (self.direct_pair_fbo, self.direct_tex, self.direct_fbo, self.direct_mu_tex, self.direct_mu_fbo,
                     self.out_tex,
                     self.out_fbo, self.background, self.remap):

@@ -354,6 +354,9 @@ class DIRRenderer(DRRenderer):
         # Without O (in the volume) T is 1 everywhere and the blocked set adds nothing.
         return self.occlusion is not None and bool(self.synthetic)
 
+    # Its VPLs are drawn from the frame's RSMs read back, each frame.
+    keeps_light_side = False
+
     # -- per frame ------------------------------------------------------------
     def begin_frame(self, stage) -> None:
         self._pools = []

@@ -83,7 +83,7 @@ class DeltaVolumeFrame(RSMInjection):
         self.propagate_pass.run(opacity=None, volumes=self.lpv_mu, steps=self.scene.settings.propagation_steps)
         self.publish_pass.run(unpropagated=None, volumes=self.lpv_mu)
 
-    def end_lights(self, stage) -> None:
+    def end_light_side(self, stage) -> None:
         s, atlas, delta = self.scene.settings, self.atlas, self.delta
         with stage("inject"):
             if delta.count == 2:  # the direct delta diffuses with the bounce; O reads the bounce alone
@@ -130,8 +130,9 @@ class DLPVRenderer(DeltaVolumeFrame, Renderer):
     def propagates_direct_delta(self) -> bool:
         return self.scene.settings.propagate_direct
 
-    def light_passes(self, stage, index, light, view):
-        self.inject_light(stage)
+    keeps_light_side = True
+
+    def camera_side(self, stage, index, light, view):
         with stage("composite"):  # O's direct light
             self.shade(light, view, self.gbuffer, rho=True, mu=False, clear=index == 0)
 
@@ -147,7 +148,3 @@ class DLPVRenderer(DeltaVolumeFrame, Renderer):
           help="the DLPV's indirect delta with the direct delta from shadow maps (crisp shadows)")
 class DLPVSMRenderer(DeltaVolumeFrame, DRRenderer):
     composite_variant = CompositeVariant(receiver_volume=True, shadow_mapped_delta=True, object_volume_light=True)
-
-    def light_passes(self, stage, index, light, view):
-        self.inject_light(stage)
-        super().light_passes(stage, index, light, view)

@@ -17,8 +17,9 @@ from .registry import register
 @register("dr", settings=("environment_lights",), help="differential rendering: the direct delta from shadow maps only (shadows, no bounce)")
 class DRRenderer(Renderer):
     composite_variant = CompositeVariant(receiver_volume=False, shadow_mapped_delta=True, object_volume_light=False)
+    keeps_light_side = True
 
-    def light_passes(self, stage, index, light, view):
+    def camera_side(self, stage, index, light, view):
         with stage("composite"):
             self.shade(light, view, self.gbuffer, rho=True, mu=True, clear=index == 0)
 

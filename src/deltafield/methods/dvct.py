@@ -292,16 +292,14 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         self.publish_pass.run(unpropagated=None, volumes=volumes)
 
     # -- per frame ------------------------------------------------------------
-    def light_passes(self, stage, index, light, view) -> None:
-        self.inject_light(stage)
-        super().light_passes(stage, index, light, view)
-
-    def end_lights(self, stage) -> None:
+    def end_light_side(self, stage) -> None:
         if self.surfel_light is not None:
             self.inject_light(stage, *self.surfel_light)  # the environment's bounce, as one more light's
         with stage("propagate"):  # the volumes' work: no propagation, the packs and their mip chains
             self.pack_pass.run(volumes=self.volumes, packs=self.volumes.delta_pack, part="delta", atlas=self.atlas)
         self._emission_published = False
+
+    def end_camera_side(self, stage) -> None:
         with stage("composite"):
             self.gather(self.gbuffer)
 

@@ -38,6 +38,9 @@ class RSMInjection:
         with stage("inject"):
             self.atlas.clear()
 
+    def light_side(self, stage, index, light, view) -> None:
+        self.inject_light(stage)
+
     # False: the DLPV's delta (all four terms); dvct keeps O's own VPLs apart.
     split_object_vpls = False
 

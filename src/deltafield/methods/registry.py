@@ -13,7 +13,7 @@ list). The smallest, ``dr`` (``methods/dr.py``)::
         composite_variant = CompositeVariant(receiver_volume=False, shadow_mapped_delta=True,
                                              object_volume_light=False)
 
-        def light_passes(self, stage, index, light, view):
+        def camera_side(self, stage, index, light, view):  # a light's work at the G-buffer
             with stage("composite"):
                 self.shade(light, view, self.gbuffer, rho=True, mu=True, clear=index == 0)
 

@@ -21,9 +21,11 @@ class RSMTargets:
     depth: object
     fbo: object
     resolution: int
+    owns_colour: bool = True  # False: the colour targets are another RSMTargets'
 
     def release(self) -> None:
-        for t in (self.fbo, self.pos_id, self.normal, self.flux, self.flux_in, self.depth):
+        colour = (self.pos_id, self.normal, self.flux, self.flux_in) if self.owns_colour else ()
+        for t in (self.fbo, *colour, self.depth):
             t.release()
 
 
@@ -45,14 +47,27 @@ class RSMPass(RenderPass):
         colour = [ctx.texture(size, 4, dtype="f4") for _ in range(4)]
         for tex in colour:
             tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        depth = ctx.depth_texture(size)
+        for obj, suffix in zip(colour, ("pos_id", "normal", "flux", "flux_in")):
+            obj.label = f"rsm.{label}.{suffix}"
+        return self._with_depth(colour, resolution, label, owns_colour=True)
+
+    def make_targets_sharing_colour(self, targets: RSMTargets, label: str) -> RSMTargets:
+        """RSM targets drawing into ``targets``' colour textures with a depth of their
+        own: a light's shadow map kept past the next light's RSM (a texel's colour
+        is needed only while its light injects)."""
+        return self._with_depth([targets.pos_id, targets.normal, targets.flux, targets.flux_in], targets.resolution,
+                                label, owns_colour=False)
+
+    def _with_depth(self, colour: list, resolution: int, label: str, owns_colour: bool) -> RSMTargets:
+        import moderngl
+
+        depth = self.ctx.depth_texture((resolution, resolution))
         depth.compare_func = "<="
         depth.filter = (moderngl.LINEAR, moderngl.LINEAR)  # 2x2 PCF in hardware
         depth.repeat_x = depth.repeat_y = False
-        fbo = ctx.framebuffer(color_attachments=colour, depth_attachment=depth)
-        for obj, suffix in zip(colour + [depth], ("pos_id", "normal", "flux", "flux_in", "depth")):
-            obj.label = f"rsm.{label}.{suffix}"
-        return RSMTargets(*colour, depth, fbo, resolution)
+        depth.label = f"rsm.{label}.depth"
+        fbo = self.ctx.framebuffer(color_attachments=colour, depth_attachment=depth)
+        return RSMTargets(*colour, depth, fbo, resolution, owns_colour)
 
     def run(self, *, meshes, light, view: LightView, rsm: RSMTargets) -> None:
         import moderngl
