@@ -323,3 +323,12 @@ def test_an_image_is_read_as_what_it_holds_not_as_its_name_says(tmp_path):
 
     (tmp_path / "photo.hdr").write_bytes(encode_png(np.full((4, 4, 3), 255, np.uint8)))
     np.testing.assert_allclose(read_image_linear(tmp_path / "photo.hdr"), 1.0)
+
+
+def test_a_bad_colour_names_its_key_not_pydantics_union_member(cli, tmp_path):
+    """An albedo is a list or "photo": pydantic tags the list member with its type
+    ("tuple[constrained-float, ...]"), which is no key of the file."""
+    doc = base()
+    doc["real"][0]["albedo"] = [-1e308, 0.5, 0.5]
+    line = run_bad(cli, tmp_path, write_toml(tmp_path, doc))
+    assert "real[0].albedo[0]: Input should be greater than or equal to 0" in line and "tuple" not in line

@@ -75,7 +75,7 @@ def _describe(path: Path, text: str, exc: ValidationError) -> str:
     errors = exc.errors()
     # A misspelled required key shows as both missing and unknown: name the typo.
     err = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
-    loc = [part for part in err["loc"] if not (isinstance(part, str) and part in _UNION_TAGS)]
+    loc = [part for part in err["loc"] if not (isinstance(part, str) and _is_union_tag(part))]
     field = ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in loc).replace(".[", "[")
     line = _line_of(text, loc)
     where = f"{path}:{line}" if line else str(path)
@@ -87,9 +87,14 @@ def _describe(path: Path, text: str, exc: ValidationError) -> str:
     return f"{where}: {field or 'scene'}: {message}"
 
 
-# Tags pydantic adds to locations inside discriminated unions.
-_UNION_TAGS = {"directional", "spot", "probe", "environment", "tuple[float, float, float]", "literal['mesh']",
-               "literal['mesh','from_photo']"}
+# Tags pydantic adds to locations inside discriminated unions (the lights' types);
+# a union's other members are tagged by their type, never a key's name
+# ("tuple[constrained-float, ...]", "literal['mesh']").
+_UNION_TAGS = {"directional", "spot", "probe", "environment"}
+
+
+def _is_union_tag(part: str) -> bool:
+    return part in _UNION_TAGS or not part.isidentifier()
 
 _HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.\-]+)\s*\]\]?")
 _KEY = re.compile(r"([A-Za-z0-9_\-]+)\s*=")
