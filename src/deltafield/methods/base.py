@@ -320,14 +320,20 @@ class Renderer:
     def direct_light(self, gbuffer, rho_target=None, mu_target=None, lights=None) -> None:
         """Per light (the scene's, or ``lights``), the RSMs and the shadow-mapped
         direct irradiance of ``gbuffer``'s pixels: with rho's maps into
-        ``rho_target``, with mu's into ``mu_target`` (framebuffers; None: not wanted)."""
-        views = self.views if lights is None or lights is self.scene.lights else self._views(lights)
+        ``rho_target``, with mu's into ``mu_target`` (framebuffers; None: not wanted).
+        The scene's lights after a frame that kept their maps are shaded with
+        those (the same depth maps; only depth is read here)."""
+        scene_lights = lights is None or lights is self.scene.lights
+        kept = scene_lights and self.keeps_light_side and self._light_side_current
+        views = self.views if scene_lights else self._views(lights)
         lights = self.scene.lights if lights is None else lights
         for index, (light, view) in enumerate(zip(lights, views)):
-            for meshes, rsm, target in ((self.real + self.synthetic, self.rsm_rho, rho_target),
-                                        (self.real, self.rsm_mu, mu_target)):
+            rsm_rho, rsm_mu = self._light_maps[index] if kept else self._rsm_pair
+            for meshes, rsm, target in ((self.real + self.synthetic, rsm_rho, rho_target),
+                                        (self.real, rsm_mu, mu_target)):
                 if target is not None:
-                    self.rsm_pass.run(meshes=meshes, light=light, view=view, rsm=rsm)
+                    if not kept:
+                        self.rsm_pass.run(meshes=meshes, light=light, view=view, rsm=rsm)
                     self.shade_pass.run(gbuffer=gbuffer, light=light, view=view, shadow_map=rsm.depth,
                                         irradiance=target, clear=index == 0)
         if not lights:

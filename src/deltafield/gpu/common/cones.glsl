@@ -66,6 +66,11 @@ vec3 lobe(vec3 r, vec3 g, vec3 b, vec3 toward) {
     return vec3(dot(r, toward), dot(g, toward), dot(b, toward)) / SH_COS1;
 }
 
+// O's own emission along ``toward``, from delta packs 2 to 4 (cone_pack.comp.glsl's layout).
+vec3 own_lobe(vec4 p2, vec4 p3, vec4 p4, vec3 toward) {
+    return lobe(p2.yzw, p3.xyz, vec3(p3.w, p4.xy), toward);
+}
+
 // Irradiance at a receiver (x, n) in rho and in mu: the emission volumes' light
 // and the environment's, through the extinction of each (O's cells left out on
 // O's own receivers).
@@ -100,7 +105,7 @@ void cone_trace_pair(vec3 x, vec3 n, bool object_receiver, out vec3 e_rho, out v
                 if (any(lessThan(uvw, vec3(0.0))) || any(greaterThanEqual(uvw, vec3(1.0)))) break;
                 vec4 p2 = textureLod(u_delta_pack2, uvw, 0.0), p3 = textureLod(u_delta_pack3, uvw, 0.0);
                 vec4 p4 = textureLod(u_delta_pack4, uvw, 0.0);
-                l_rho += max(lobe(p2.yzw, p3.xyz, vec3(p3.w, p4.xy), toward), vec3(0.0)) * inv_volume * s;
+                l_rho += max(own_lobe(p2, p3, p4, toward), vec3(0.0)) * inv_volume * s;
             }
         }
 #endif
@@ -125,7 +130,7 @@ void cone_trace_pair(vec3 x, vec3 n, bool object_receiver, out vec3 e_rho, out v
             vec4 p2 = textureLod(u_delta_pack2, uvw, lod), p3 = textureLod(u_delta_pack3, uvw, lod);
             vec4 p4 = textureLod(u_delta_pack4, uvw, lod);
             vec3 delta = share * lobe(p0.xyz, vec3(p0.w, p1.xy), vec3(p1.zw, p2.x), toward);
-            vec3 own = share * lobe(p2.yzw, p3.xyz, vec3(p3.w, p4.xy), toward);
+            vec3 own = share * own_lobe(p2, p3, p4, toward);
             float sigma_object = object_receiver ? 0.0 : share * p4.z;
 #else
             vec3 real = vec3(0.0), delta = vec3(0.0), own = vec3(0.0);
