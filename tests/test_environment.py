@@ -112,6 +112,30 @@ def test_compact_sources_brightest_first_and_a_uniform_sky_has_none(tmp_path):
     assert uniform.compact_sources(4, env.cone_half_angle_rad(16))[0] == []
 
 
+def test_a_doorway_a_few_cones_wide_is_taken_out_as_one_soft_source(tmp_path):
+    """A bright disc of 18 degrees radius on a dim sky (a doorway: most of the
+    light, wider than a cone) is no detail against the cone-sized light about
+    it, but stands out against the light twice the widest source's radius
+    about it: one source, about the doorway's size, with most of its light."""
+    h, w = 128, 256
+    d = env.latlong_directions(w, h)
+    towards = np.array([1.0, 0.3, 0.2]) / np.linalg.norm([1.0, 0.3, 0.2])
+    image = np.full((h, w, 3), 0.2, np.float32)
+    image[d @ towards > math.cos(math.radians(18.0))] = 20.0
+    light = env.load_environment(write_hdr(tmp_path / "door.hdr", image))
+    lights, rest = light.compact_sources(4, env.cone_half_angle_rad(32))
+    assert len(lights) >= 1
+    door = lights[0]
+    assert float(-door.direction_world @ towards) > math.cos(math.radians(2.0))
+    assert 14.0 < door.angular_radius_deg < 22.0
+    radiance, omega = light.world_latlong()
+    in_door = (np.maximum(radiance - 0.2, 0.0) * omega[..., None]).sum(axis=(0, 1))
+    assert door.irradiance_w_m2[0] > 0.8 * in_door[0]
+    # the split still adds up to the environment
+    total = sum(x.irradiance_w_m2 for x in lights) + _binned_total(rest)
+    np.testing.assert_allclose(total, _binned_total(light), rtol=1e-9)
+
+
 def _toml_scene(folder, **light):
     cv2.imwrite(str(folder / "photo.png"), np.full((36, 48, 3), 128, np.uint8))
     doc = {

@@ -44,6 +44,15 @@ COMPACT_CONTRAST = 4.0
 # A source's disc (from its patch's solid angle) at most this wide: the scene
 # format's limit of a soft light.
 MAX_SOURCE_RADIUS_DEG = 30.0
+# A bin COMPACT_CONTRAST times brighter than the radiance averaged over a cone
+# of this half-angle (twice the widest source's radius) is a source too. A
+# window or doorway a few cones across that holds most of the light (Ennis: 81 %
+# of it in 0.43 sr) is no detail against its cone-sized neighbourhood, yet the
+# cones shadow it coarsely: a cone that O covers on its dark side loses its
+# bright side's light as well. On a corner lit through Ennis's doorway the
+# delta's error fell from 2.00 to 0.73 with it (docs/evaluation.md, "Held-out
+# scenes"; Wells 0.45 -> 0.32; Grace, whose sources are small, unchanged).
+CONTEXT_HALF_ANGLE_DEG = 2.0 * MAX_SOURCE_RADIUS_DEG
 
 
 class _Prefiltering:
@@ -140,7 +149,8 @@ class EnvironmentLight(_Prefiltering):
         directional lights, and the environment without them.
 
         A source is a connected patch (columns wrap) of bins brighter than
-        COMPACT_CONTRAST times the cone-averaged radiance about them. Each bin
+        COMPACT_CONTRAST times the cone-averaged radiance about them, or than
+        that times the radiance averaged over CONTEXT_HALF_ANGLE_DEG. Each bin
         of it gives its radiance above the patch's background (the mean of the
         bins just around the patch; times its solid angle) to the light, whose
         direction is the energy-weighted mean of its bins', and keeps the
@@ -175,8 +185,10 @@ def _split_compact(radiance, omega, count: int, half_angle_rad: float, source: s
     h, w = omega.shape
     if count <= 0:
         return [], BinnedEnvironment(radiance, omega, source)
+    luminance = radiance.mean(axis=2)
     around = prefilter(radiance, omega, half_angle_rad, size=(w, h))
-    core = radiance.mean(axis=2) > COMPACT_CONTRAST * around.mean(axis=2)
+    context = prefilter(radiance, omega, math.radians(CONTEXT_HALF_ANGLE_DEG), size=(w, h))
+    core = (luminance > COMPACT_CONTRAST * around.mean(axis=2)) | (luminance > COMPACT_CONTRAST * context.mean(axis=2))
     # Grown by one bin: a source's edge, spread by the binning, goes with it.
     wide = core | np.roll(core, 1, axis=1) | np.roll(core, -1, axis=1)  # columns wrap
     compact = wide.copy()
