@@ -97,7 +97,8 @@ class Settings:
         "(`render_real_scene`) so", ge=1, le=4096)
     dvct_environment_sources: int = setting(
         4, "`dvct` takes up to this many compact bright sources (lamps, windows, the sun: patches of the environment "
-        "brighter than 4x the cone-averaged radiance about them) out of an environment light as shadow-mapped "
+        "brighter than 4x the cone-averaged radiance about them, or than 4x the radiance within 60° of them) out of "
+        "an environment light as shadow-mapped "
         "directional lights, whose crisp shadows and bounce the cones would blur; the rest of the environment stays "
         "with the cones (scene/environment.py: compact_sources; docs/evaluation.md measures 0-8)", ge=0, le=16)
     dvct_real_bounces: Literal[1, 2] = setting(
