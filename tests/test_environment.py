@@ -136,6 +136,25 @@ def test_a_doorway_a_few_cones_wide_is_taken_out_as_one_soft_source(tmp_path):
     np.testing.assert_allclose(total, _binned_total(light), rtol=1e-9)
 
 
+def test_a_sky_bright_at_its_horizon_over_a_black_ground_is_no_source(tmp_path):
+    """What a fisheye looking up sees of a hazy sky: brighter towards the horizon,
+    nothing below it. The band above the horizon stands out against the light
+    within 60 degrees of it all round, but it is a ring, not a disc: taken out as
+    one light it would shine from the zenith. It stays with the cones."""
+    h, w = 128, 256
+    d = env.latlong_directions(w, h)
+    up = d[..., 1:2]
+    image = (np.where(up > 0.0, 1.0 + 3.0 * (1.0 - up) ** 4, 0.0) * np.ones(3)).astype(np.float32)
+    light = env.load_environment(write_hdr(tmp_path / "haze.hdr", image))
+    assert light.compact_sources(4, env.cone_half_angle_rad(32))[0] == []
+    # a sun in the same sky is still taken out, from where it is
+    sun = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
+    image[d @ sun > math.cos(math.radians(1.5))] = 500.0
+    lights, _ = env.load_environment(write_hdr(tmp_path / "haze_sun.hdr", image)).compact_sources(
+        4, env.cone_half_angle_rad(32))
+    assert len(lights) == 1 and float(-lights[0].direction_world @ sun) > math.cos(math.radians(2.0))
+
+
 def _toml_scene(folder, **light):
     cv2.imwrite(str(folder / "photo.png"), np.full((36, 48, 3), 128, np.uint8))
     doc = {

@@ -53,6 +53,12 @@ MAX_SOURCE_RADIUS_DEG = 30.0
 # delta's error fell from 2.00 to 0.73 with it (docs/evaluation.md, "Held-out
 # scenes"; Wells 0.45 -> 0.32; Grace, whose sources are small, unchanged).
 CONTEXT_HALF_ANGLE_DEG = 2.0 * MAX_SOURCE_RADIUS_DEG
+# A patch is a source only if it is disc-like: the mean of its bins' directions
+# (weighted by their light) at least as long as a uniform disc's of
+# MAX_SOURCE_RADIUS_DEG, (1 + cos a) / 2. A sky brighter towards its horizon over
+# a dark ground (a fisheye's view) stands out against the light within 60 degrees
+# of it all round: as one light, that ring would shine from the zenith.
+DISC_RESULTANT = 0.5 * (1.0 + math.cos(math.radians(MAX_SOURCE_RADIUS_DEG)))
 
 
 class _Prefiltering:
@@ -150,7 +156,8 @@ class EnvironmentLight(_Prefiltering):
 
         A source is a connected patch (columns wrap) of bins brighter than
         COMPACT_CONTRAST times the cone-averaged radiance about them, or than
-        that times the radiance averaged over CONTEXT_HALF_ANGLE_DEG. Each bin
+        that times the radiance averaged over CONTEXT_HALF_ANGLE_DEG, and
+        disc-like (DISC_RESULTANT). Each bin
         of it gives its radiance above the patch's background (the mean of the
         bins just around the patch; times its solid angle) to the light, whose
         direction is the energy-weighted mean of its bins', and keeps the
@@ -221,7 +228,10 @@ def _split_compact(radiance, omega, count: int, half_angle_rad: float, source: s
         background = (radiance[ring_rows, ring_cols] * omega[ring_rows, ring_cols, None]).sum(axis=0) \
             / omega[ring_rows, ring_cols].sum()
         excess = np.maximum(radiance[rows, cols] - background, 0.0) * omega[rows, cols, None]  # W/m^2 per bin
-        patches.append((float(excess.mean(axis=1).sum()), len(patches), rows, cols, background, excess))
+        weight = excess.mean(axis=1)
+        if weight.sum() <= 0.0 or np.linalg.norm(weight @ dirs[rows, cols]) < DISC_RESULTANT * weight.sum():
+            continue  # no light above its background, or no disc: a band or a ring stays with the cones
+        patches.append((float(weight.sum()), len(patches), rows, cols, background, excess))
     patches.sort(key=lambda p: (-p[0], p[1]))
     lights, rest = [], radiance.copy()
     for energy, _, rows, cols, background, excess in patches[:count]:
