@@ -40,22 +40,11 @@ ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
 
 
-def look_at(eye, target) -> list:
-    """world_to_camera (OpenCV axes: x right, y down, z forward) of a camera at eye looking at target."""
-    eye, target = np.asarray(eye, float), np.asarray(target, float)
-    forward = (target - eye) / np.linalg.norm(target - eye)
-    right = np.cross(forward, [0.0, 1.0, 0.0])
-    right /= np.linalg.norm(right)
-    down = np.cross(forward, right)
-    rotation = np.stack([right, down, forward])
-    m = np.eye(4)
-    m[:3, :3], m[:3, 3] = rotation, -rotation @ eye
-    return m.tolist()
-
-
 def camera(eye, target, fx=300.0, fy=300.0, cx=159.5, cy=119.5, width=320, height=240) -> dict:
+    from deltafield.scene.demo import look_at_world_to_camera
+
     return {"width": width, "height": height, "fx": fx, "fy": fy, "cx": cx, "cy": cy,
-            "world_to_camera": look_at(eye, target)}
+            "world_to_camera": look_at_world_to_camera(eye, target).tolist()}
 
 
 def placed(scale=1.0, at=(0.0, 0.0, 0.0), turn_deg=0.0) -> list:
