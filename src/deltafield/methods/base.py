@@ -531,8 +531,7 @@ class Renderer:
             targets.release()
         self._light_maps = []
         for obj in (self.direct_pair_fbo, self.direct_tex, self.direct_fbo, self.direct_mu_tex, self.direct_mu_fbo,
-                    self.out_tex,
-                    self.out_fbo, self.background, self.remap):
+                    self.out_tex, self.out_fbo, self.background, self.remap):
             obj.release()
 
     def __enter__(self) -> "Renderer":

@@ -34,11 +34,11 @@ instead of two; docs/radiometry.md.) Along it
 
 starting ``start_cells`` cells from x (or, from a receiver outside the volume,
 where the cone enters it: :func:`box_entry`) and ending where the cone leaves the
-volume or T_real < T_MIN. (O's own emission is read nearer, at 1, 2, ... cells
-short of the start, one level-0 cell a step: the start keeps a receiver from
-reading its own surface, which O's cells never are, and the near side of O's
-bounce is the strongest, at its foot.) at the first real surface, whose emission counts in
-full. The real extinction does not dim the real emission before it, because a
+volume or T_real < T_MIN: at the first real surface, whose emission counts in
+full. (O's own emission is read nearer, at 1, 2, ... cells short of the start,
+one level-0 cell a step: the start keeps a receiver from reading its own
+surface, which O's cells never are, and the near side of O's bounce is the
+strongest, at its foot.) The real extinction does not dim the real emission before it, because a
 voxelized surface's emission and its extinction share cells and the filtering
 puts the extinction in front: at coarse levels a sample a footprint before a
 wall, or one beside the receiver's own floor, already reads the surface's

@@ -234,9 +234,7 @@ def _split_compact(radiance, omega, count: int, half_angle_rad: float, source: s
         patches.append((float(weight.sum()), len(patches), rows, cols, background, excess))
     patches.sort(key=lambda p: (-p[0], p[1]))
     lights, rest = [], radiance.copy()
-    for energy, _, rows, cols, background, excess in patches[:count]:
-        if energy <= 0.0:
-            break
+    for _, _, rows, cols, background, excess in patches[:count]:
         towards = (excess.mean(axis=1)[:, None] * dirs[rows, cols]).sum(axis=0)
         towards /= np.linalg.norm(towards)
         # A disc of the solid angle of the patch's bright core (before it was grown):

@@ -96,6 +96,7 @@ _UNION_TAGS = {"directional", "spot", "probe", "environment"}
 def _is_union_tag(part: str) -> bool:
     return part in _UNION_TAGS or not part.isidentifier()
 
+
 _HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.\-]+)\s*\]\]?")
 _KEY = re.compile(r"([A-Za-z0-9_\-]+)\s*=")
 
