@@ -258,7 +258,7 @@ def test_rho_and_mu_shaded_in_one_pass_equal_two_passes(ctx, monkeypatch, degree
         for wanted, rsm, target in ((rho, self.rsm_rho, self.direct_fbo), (mu, self.rsm_mu, self.direct_mu_fbo)):
             if wanted:
                 self.shade_pass.run(gbuffer=gbuffer, light=light, view=view, shadow_map=rsm.depth,
-                                    irradiance=target, clear=clear)
+                                    exit_depth=rsm.exit_depth, irradiance=target, clear=clear)
 
     monkeypatch.setattr(Renderer, "shade", one_map_at_a_time)
     with open_renderer(scene, ctx) as renderer:
@@ -430,3 +430,61 @@ def test_a_thin_blocker_under_a_wide_light_leaves_no_hard_line(ctx):
     e_rho, e_mu = renderer.read("direct_irradiance")[..., 0], renderer.read("direct_irradiance_mu")[..., 0]
     assert (e_mu[under] > 0).all()
     assert (e_rho[under] / e_mu[under]).min() > 0.8
+
+
+def _disc_visibility(points, box_lo, box_hi, towards_light, radius_deg, n=1024):
+    """Exact share of a disc light's cosine-weighted irradiance that reaches each of
+    ``points`` (N, 3) past an axis-aligned box: rays over the disc (a spiral of equal
+    solid angles) against its slabs. The oracle of the soft test."""
+    w = np.asarray(towards_light, np.float64) / np.linalg.norm(towards_light)
+    a = np.cross(w, [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(w, a)
+    i = np.arange(n) + 0.5
+    c = 1.0 - (1.0 - np.cos(np.radians(radius_deg))) * i / n
+    s, phi = np.sqrt(1.0 - c * c), i * 2.39996323
+    d = c[:, None] * w + s[:, None] * (np.cos(phi)[:, None] * a + np.sin(phi)[:, None] * b)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0 = (box_lo[None, None] - points[:, None]) / d[None]
+        t1 = (box_hi[None, None] - points[:, None]) / d[None]
+    near = np.nanmax(np.minimum(t0, t1), axis=-1)
+    far = np.nanmin(np.maximum(t0, t1), axis=-1)
+    blocked = (far >= np.maximum(near, 0.0))
+    cos = np.maximum(d[:, 1], 0.0)
+    return ((~blocked) * cos[None]).sum(axis=1) / cos.sum()
+
+
+def test_a_thick_blockers_soft_shadow_follows_the_ray_cast_disc(ctx):
+    """A 10 cm wide, 20 cm tall box on the floor under a 20-degree light 30 degrees up.
+    The shadow map's first surface is the box's far side, facing the light, 10 cm
+    farther from the floor behind it than the side nearest it: a penumbra grown from
+    the first surface let light far into the umbra. Along the shadow's middle, in
+    3 cm steps from the box's near side, against the disc ray-cast at the floor's
+    pixels: measured mean 0.091 off with the blockers' distance from the middle of
+    the first surface and the exit (rsm.py), 0.189 from the first surface alone
+    (0.04 from the exit alone, which is too near for a sphere's outline)."""
+    from deltafield.scene.demo import look_at_world_to_camera
+    from deltafield.scene.model import DirectionalLight, Scene
+
+    floor, box = _floor_and_box(2.0, "box", (0.1, 0.2, 0.1), 0.1)
+    e = np.radians(30.0)
+    travel = -np.array([np.cos(e), np.sin(e), 0.0])
+    light = DirectionalLight(travel, np.full(3, 2.0), 20.0)
+    k = np.array([[220.0, 0, 79.5], [0, 220.0, 59.5], [0, 0, 1]])
+    camera = Camera(160, 120, k, np.zeros(5), look_at_world_to_camera((-0.25, 0.7, 0.45), (-0.25, 0.0, 0.0)))
+    scene = Scene(camera, np.full((120, 160, 3), 1.0, np.float32), [floor], [box], [light],
+                  Settings(rsm_resolution=512, lpv_resolution=16, method="dr"))
+    renderer, images, pos_id = _frame(scene, ctx)
+    p = pos_id[..., :3]
+    middle = (pos_id[..., 3] == 1) & ~images.mask & (np.abs(p[..., 2]) < 0.02)
+    e_rho, e_mu = renderer.read("direct_irradiance")[..., 0], renderer.read("direct_irradiance_mu")[..., 0]
+    rendered, exact = [], []
+    for x0 in np.arange(-0.07, -0.31, -0.03):
+        step = middle & (p[..., 0] <= x0) & (p[..., 0] > x0 - 0.03)
+        assert step.sum() > 50
+        rendered.append(float((e_rho[step] / e_mu[step]).mean()))
+        exact.append(float(_disc_visibility(p[step].astype(np.float64), np.array([-0.05, 0.0, -0.05]),
+                                            np.array([0.05, 0.2, 0.05]), -travel, 20.0).mean()))
+    assert exact[0] < 0.01 and exact[-1] > 0.5  # from the umbra out into the penumbra
+    assert np.all(np.diff(rendered) > 0)  # lighter with every step away
+    assert np.abs(np.subtract(rendered, exact)).mean() < 0.12

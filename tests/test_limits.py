@@ -101,7 +101,7 @@ def test_the_estimate_is_the_bytes_a_renderer_allocates(ctx, monkeypatch, tmp_pa
     assert counted.now == 0  # everything released again
     # The estimate counts the kept shadow maps of as many lights as an environment
     # may give (Renderer.environment_light_count); the renderer keeps those it drew.
-    kept = 2 * scene.settings.rsm_resolution ** 2 * limits.DEPTH if renderer.keeps_light_side else 0
+    kept = 2 * scene.settings.rsm_resolution ** 2 * 2 * limits.DEPTH if renderer.keeps_light_side else 0
     unused = kept * (limits.light_count(scene) - drawn)
     assert counted.peak == limits.estimate(scene).gpu_bytes - unused, limits.gpu_objects(scene)
 
@@ -110,8 +110,8 @@ def test_lights_share_one_pair_of_rsms_and_volumes_grow_with_the_cube():
     one = limits.estimate(tiny_demo(method="dlpv"))
     scene = tiny_demo(method="dlpv")
     scene.lights = scene.lights * 8
-    # One RSM pair for all; each light keeps only its two depth maps.
-    kept = 2 * scene.settings.rsm_resolution ** 2 * limits.DEPTH
+    # One RSM pair for all; each light keeps only its two depth maps and their exit depths.
+    kept = 2 * scene.settings.rsm_resolution ** 2 * 2 * limits.DEPTH
     assert limits.estimate(scene).gpu_bytes == one.gpu_bytes + 7 * kept
     assert limits.estimate(scene).frame_s > 4 * one.frame_s
     big = limits.estimate(tiny_demo(method="dlpv", lpv_resolution=16))

@@ -41,6 +41,8 @@ from .errors import InputError
 F32 = 4
 RGBA32F = 16  # bytes a texel of the rgba32f targets
 DEPTH = 4  # bytes a depth texel (24-bit depth, stored in 32)
+# An RSM texel: four rgba32f colours, the depth and the exit depth (gpu/passes/rsm.py).
+RSM_TEXEL = 4 * RGBA32F + 2 * DEPTH
 SH_CELL_FIELD = 3 * 16  # an SH field's cell: RGB x 4 coefficients, float32 (gpu/lpv.py: SHVolumes)
 MESH_FACE = 3 * 8 * F32  # a triangle soup's face: 3 corners x (position, normal, uv) float32
 DIR_VPL_SETS = 3  # gpu/passes/dir_gather.py: make_buffer holds this many sets of MAX_VPLS (methods/dir.py)
@@ -146,16 +148,16 @@ def gpu_objects(scene) -> dict[str, int]:
     surfels = method == "dvct" and environment
     # dvct's second bounce, at set-up: its surfels (3 rgba32f maps), their RSM pair, a black environment texel
     bounce_side = second_bounce_surfel_side(s)
-    second_bounce = (3 * bounce_side ** 2 * RGBA32F + 2 * bounce_side ** 2 * (4 * RGBA32F + DEPTH) + 3 * F32
+    second_bounce = (3 * bounce_side ** 2 * RGBA32F + 2 * bounce_side ** 2 * RSM_TEXEL + 3 * F32
                      if method == "dvct" and getattr(s, "dvct_real_radiance", "model") == "model"
                      and getattr(s, "dvct_real_bounces", 1) == 2 else 0)
     from .methods.registry import get_method
 
-    # Each light's two depth maps, kept for frames after which only the camera moves.
-    kept_depths = 2 * texels * DEPTH * light_count(scene) if get_method(method).renderer.keeps_light_side else 0
+    # Each light's two depth maps and their exit depths, kept for frames after which only the camera moves.
+    kept_depths = 2 * texels * 2 * DEPTH * light_count(scene) if get_method(method).renderer.keeps_light_side else 0
     parts = {
         "meshes": meshes,
-        "RSMs of rho and mu (one pair, reused by every light)": 2 * texels * (4 * RGBA32F + DEPTH),
+        "RSMs of rho and mu (one pair, reused by every light)": 2 * texels * RSM_TEXEL,
         "each light's shadow maps, kept": kept_depths,
         # G-buffer; direct irradiance of rho and mu and the composite; photo (RGB) and lens remap (RG)
         "camera targets": gbuffer + pixels * (3 * RGBA32F + 3 * F32 + 2 * F32),
@@ -191,7 +193,7 @@ def gpu_objects(scene) -> dict[str, int]:
         # scale > 1: the reduced-resolution target, and the list of the pixels the upsampling leaves unfilled
         low = 0 if scale == 1 else (-(-cam.width // scale) * -(-cam.height // scale) * RGBA32F
                                     + unfilled_list_bytes(pixels))
-        surfel_rsms = 2 * surfel_side ** 2 * (4 * RGBA32F + DEPTH) if surfels else 0  # the environment's bounce
+        surfel_rsms = 2 * surfel_side ** 2 * RSM_TEXEL if surfels else 0  # the environment's bounce
         parts["dvct: gather targets, environment"] = pixels * RGBA32F + low + env_w * env_h * 3 * F32 + surfel_rsms
     return parts
 
@@ -207,8 +209,7 @@ def _photo_rsms(scene) -> int:
     s, cam = scene.settings, scene.camera
     if s.method != "dvct" or getattr(s, "dvct_real_radiance", "model") != "photo":
         return 0
-    rsm = 4 * RGBA32F + DEPTH
-    return max(max(cam.width, cam.height) ** 2, s.rsm_resolution ** 2) * rsm
+    return max(max(cam.width, cam.height) ** 2, s.rsm_resolution ** 2) * RSM_TEXEL
 
 
 def _environment_texels(scene) -> tuple[int, int]:

@@ -308,14 +308,15 @@ class Renderer:
         must be in place)."""
         if rho and mu:
             self.shade_pass.run(gbuffer=gbuffer, light=light, view=view, shadow_map=self.rsm_rho.depth,
-                                shadow_map_mu=self.rsm_mu.depth, irradiance=self.direct_pair_fbo, clear=clear)
+                                shadow_map_mu=self.rsm_mu.depth, exit_depth=self.rsm_rho.exit_depth,
+                                exit_depth_mu=self.rsm_mu.exit_depth, irradiance=self.direct_pair_fbo, clear=clear)
             return
         if rho:
             self.shade_pass.run(gbuffer=gbuffer, light=light, view=view, shadow_map=self.rsm_rho.depth,
-                                irradiance=self.direct_fbo, clear=clear)
+                                exit_depth=self.rsm_rho.exit_depth, irradiance=self.direct_fbo, clear=clear)
         if mu:
             self.shade_pass.run(gbuffer=gbuffer, light=light, view=view, shadow_map=self.rsm_mu.depth,
-                                irradiance=self.direct_mu_fbo, clear=clear)
+                                exit_depth=self.rsm_mu.exit_depth, irradiance=self.direct_mu_fbo, clear=clear)
 
     def direct_light(self, gbuffer, rho_target=None, mu_target=None, lights=None) -> None:
         """Per light (the scene's, or ``lights``), the RSMs and the shadow-mapped
@@ -335,7 +336,7 @@ class Renderer:
                     if not kept:
                         self.rsm_pass.run(meshes=meshes, light=light, view=view, rsm=rsm)
                     self.shade_pass.run(gbuffer=gbuffer, light=light, view=view, shadow_map=rsm.depth,
-                                        irradiance=target, clear=index == 0)
+                                        exit_depth=rsm.exit_depth, irradiance=target, clear=index == 0)
         if not lights:
             self._clear_direct(*(t for t in (rho_target, mu_target) if t is not None))
 

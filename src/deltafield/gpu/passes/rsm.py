@@ -1,6 +1,9 @@
 """Reflective shadow map of one light: per texel the surface it sees (world
 position, object id), its normal facing the light, the flux it reflects and
-the flux arriving there (W), and the depth (the shadow map)."""
+the flux arriving there (W), and the depth (the shadow map); for a soft light
+also the exit depth, the second surface along the texel's ray (where the light
+leaves a closed blocker), which sets its penumbra (docs/radiometry.md, "Soft
+lights")."""
 
 from __future__ import annotations
 
@@ -22,10 +25,14 @@ class RSMTargets:
     fbo: object
     resolution: int
     owns_colour: bool = True  # False: the colour targets are another RSMTargets'
+    # The second surface's depth (window depth, 1 where there is none), drawn for
+    # soft lights only, and the framebuffer drawing it.
+    exit_depth: object = None
+    exit_fbo: object = None
 
     def release(self) -> None:
         colour = (self.pos_id, self.normal, self.flux, self.flux_in) if self.owns_colour else ()
-        for t in (self.fbo, *colour, self.depth):
+        for t in (self.fbo, *colour, self.depth, self.exit_fbo, self.exit_depth):
             t.release()
 
 
@@ -36,8 +43,14 @@ class RSMPass(RenderPass):
     writes = {"rsm": "RSMTargets (cleared first)"}
 
     def __init__(self, ctx):
+        import moderngl
+
         super().__init__(ctx)
         self.prog = programs.program(ctx, "rsm", ("vert", "frag"), vertex="mesh")
+        self.exit_prog = programs.program(ctx, "rsm_exit", ("vert", "frag"), vertex="mesh")
+        # The map's depth read as a value, not compared (the exit pass peels it).
+        self.raw_depth = ctx.sampler(filter=(moderngl.NEAREST, moderngl.NEAREST), repeat_x=False, repeat_y=False,
+                                     compare_func="")
 
     def make_targets(self, resolution: int, label: str) -> RSMTargets:
         import moderngl
@@ -67,7 +80,13 @@ class RSMPass(RenderPass):
         depth.repeat_x = depth.repeat_y = False
         depth.label = f"rsm.{label}.depth"
         fbo = self.ctx.framebuffer(color_attachments=colour, depth_attachment=depth)
-        return RSMTargets(*colour, depth, fbo, resolution, owns_colour)
+        exit_depth = self.ctx.depth_texture((resolution, resolution))
+        exit_depth.compare_func = ""
+        exit_depth.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        exit_depth.repeat_x = exit_depth.repeat_y = False
+        exit_depth.label = f"rsm.{label}.exit_depth"
+        exit_fbo = self.ctx.framebuffer(depth_attachment=exit_depth)
+        return RSMTargets(*colour, depth, fbo, resolution, owns_colour, exit_depth, exit_fbo)
 
     def run(self, *, meshes, light, view: LightView, rsm: RSMTargets) -> None:
         import moderngl
@@ -88,4 +107,33 @@ class RSMPass(RenderPass):
             mesh.set_material_uniforms(prog, texture_unit=0)
             prog["u_object_id"].value = mesh.object_id
             mesh.vao_for(ctx, prog).render(moderngl.TRIANGLES)
+        if is_soft(light):
+            self._draw_exit(meshes, view, rsm)
         ctx.disable(moderngl.DEPTH_TEST)
+
+    def _draw_exit(self, meshes, view: LightView, rsm: RSMTargets) -> None:
+        """The exit depth: the meshes again, each fragment no more than a texel's
+        depth behind the map's first surface discarded (depth peeling, whatever
+        the triangles' winding)."""
+        import moderngl
+
+        prog = self.exit_prog
+        rsm.exit_fbo.use()
+        rsm.exit_fbo.viewport = (0, 0, rsm.resolution, rsm.resolution)
+        rsm.exit_fbo.clear(depth=1.0)
+        rsm.depth.use(1)
+        self.raw_depth.use(1)
+        prog["u_front_depth"].value = 1
+        # A texel's width of depth: the same surface again (a shared edge, a
+        # duplicated face) is not a second one.
+        prog["u_peel_depth"].value = float(view.texel_size_m / view.depth_span_m)
+        prog["u_clip_from_world"].write(view.view_proj.T.astype("f4").tobytes())
+        for mesh in meshes:
+            mesh.set_material_uniforms(prog, texture_unit=0)
+            mesh.vao_for(self.ctx, prog).render(moderngl.TRIANGLES)
+        self.raw_depth.clear(1)
+
+
+def is_soft(light) -> bool:
+    """A light drawn with soft shadows: a directional light with an angular radius."""
+    return isinstance(light, DirectionalLight) and light.angular_radius_deg > 0.0

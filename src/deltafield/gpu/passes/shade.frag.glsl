@@ -28,8 +28,10 @@ uniform float u_depth_bias_m;
 #endif
 #if SOFT_SHADOWS
 uniform sampler2D u_depth_raw;
+uniform sampler2D u_exit_raw;    // the second surface's depth (rsm_exit.frag.glsl)
 #if SHADE_PAIR
 uniform sampler2D u_depth_raw_mu;
+uniform sampler2D u_exit_raw_mu;
 #endif
 uniform float u_tan_radius;      // tan a
 uniform float u_depth_span_m;    // metres per unit of window depth
@@ -74,6 +76,22 @@ vec2 disc_tap(int i, int count) {
 // receiver's own plane there (its depth slope from the normal), so a tilted
 // receiver does not shadow itself across a wide kernel.
 
+// A blocker's distance: the middle of its first surface and its exit (the
+// second surface, rsm_exit.frag.glsl) where that lies in front of the
+// receiver, else its first surface. A thick blocker's first surface faces the
+// light, its thickness farther from the receiver than the outline that casts
+// the penumbra: grown from it, the desk mug's core 11 cm behind took 0.47 of the
+// lit level where the disc ray-cast takes 0.31. Its exit, the nearest side, suits a
+// tall box's top edge and is too near for a sphere's outline, which lies between
+// the two: the middle is the one that measured close on both (docs/radiometry.md,
+// "Soft lights").
+const float EXIT_WEIGHT = 0.5;
+
+float blocker_depth(sampler2D exit_raw, vec2 uv, float depth, float plane) {
+    float exit_depth = textureLod(exit_raw, uv, 0.0).r;
+    return exit_depth < plane ? mix(depth, exit_depth, EXIT_WEIGHT) : depth;
+}
+
 // The receiver's depth slope across the map (metres of depth per metre), from its normal.
 vec2 depth_slope(vec3 n) {
     vec3 n_light = u_light_basis * n;
@@ -81,20 +99,21 @@ vec2 depth_slope(vec3 n) {
 }
 
 // The blockers' (count, summed window depth) over the disc of map that can hold them.
-vec2 blocker_search(vec3 coord, vec2 slope, sampler2D depth_raw) {
+vec2 blocker_search(vec3 coord, vec2 slope, sampler2D depth_raw, sampler2D exit_raw) {
     // A blocker at depth d (metres in front of the receiver) shades within d tan a of it.
     float search_m = min(coord.z * u_depth_span_m * u_tan_radius, MAX_SEARCH_SHARE * u_map_size_m);
     // The receiver's own texel first: a receiver the plain test finds shadowed has
     // a blocker, even where the disc's taps all miss a thin one.
     float centre = textureLod(depth_raw, coord.xy, 0.0).r;
     bool blocked = centre < coord.z;
-    float blocker_sum = blocked ? centre : 0.0;
+    float blocker_sum = blocked ? blocker_depth(exit_raw, coord.xy, centre, coord.z) : 0.0;
     int blockers = blocked ? 1 : 0;
     for (int i = 0; i < BLOCKER_TAPS; ++i) {
         vec2 offset_m = search_m * disc_tap(i, BLOCKER_TAPS);
         float plane = coord.z + dot(slope, offset_m) / u_depth_span_m;
-        float depth = textureLod(depth_raw, coord.xy + offset_m / u_map_size_m, 0.0).r;
-        if (depth < plane) { blocker_sum += depth; ++blockers; }
+        vec2 uv = coord.xy + offset_m / u_map_size_m;
+        float depth = textureLod(depth_raw, uv, 0.0).r;
+        if (depth < plane) { blocker_sum += blocker_depth(exit_raw, uv, depth, plane); ++blockers; }
     }
     return vec2(float(blockers), blocker_sum);
 }
@@ -116,9 +135,9 @@ float filtered_visibility(vec3 coord, vec2 slope, vec2 blockers_found, sampler2D
     return lit / float(FILTER_TAPS);
 }
 
-float soft_visibility(vec3 coord, vec3 n, sampler2D depth_raw, sampler2DShadow shadow_map) {
+float soft_visibility(vec3 coord, vec3 n, sampler2D depth_raw, sampler2D exit_raw, sampler2DShadow shadow_map) {
     vec2 slope = depth_slope(n);
-    return filtered_visibility(coord, slope, blocker_search(coord, slope, depth_raw), shadow_map);
+    return filtered_visibility(coord, slope, blocker_search(coord, slope, depth_raw, exit_raw), shadow_map);
 }
 
 #endif
@@ -135,9 +154,9 @@ bool map_coord(vec3 pos_world, vec3 n, vec3 towards_light, float cos_in, out vec
 }
 
 #if SOFT_SHADOWS
-#define VISIBILITY(inside, coord, n, map, raw) ((inside) ? soft_visibility(coord, n, raw, map) : 1.0)
+#define VISIBILITY(inside, coord, n, map, raw, exit_raw) ((inside) ? soft_visibility(coord, n, raw, exit_raw, map) : 1.0)
 #else
-#define VISIBILITY(inside, coord, n, map, raw) ((inside) ? texture(map, coord) : 1.0)
+#define VISIBILITY(inside, coord, n, map, raw, exit_raw) ((inside) ? texture(map, coord) : 1.0)
 #endif
 
 void main() {
@@ -176,18 +195,18 @@ void main() {
     float visibility = 1.0, visibility_mu = 1.0;
     if (inside) {
         vec2 slope = depth_slope(n);
-        vec2 found = blocker_search(coord, slope, u_depth_raw);
+        vec2 found = blocker_search(coord, slope, u_depth_raw, u_exit_raw);
         visibility = filtered_visibility(coord, slope, found, u_shadow_map);
         visibility_mu = found.x == 0.0 ? texture(u_shadow_map_mu, coord)
-                                       : filtered_visibility(coord, slope, blocker_search(coord, slope, u_depth_raw_mu),
+                                       : filtered_visibility(coord, slope, blocker_search(coord, slope, u_depth_raw_mu, u_exit_raw_mu),
                                                              u_shadow_map_mu);
     }
     out_irradiance = vec4(e * cos_in * visibility, 0.0);
     out_irradiance_mu = vec4(e * cos_in * visibility_mu, 0.0);
 #else
-    out_irradiance = vec4(e * cos_in * VISIBILITY(inside, coord, n, u_shadow_map, u_depth_raw), 0.0);
+    out_irradiance = vec4(e * cos_in * VISIBILITY(inside, coord, n, u_shadow_map, u_depth_raw, u_exit_raw), 0.0);
 #if SHADE_PAIR
-    out_irradiance_mu = vec4(e * cos_in * VISIBILITY(inside, coord, n, u_shadow_map_mu, u_depth_raw_mu), 0.0);
+    out_irradiance_mu = vec4(e * cos_in * VISIBILITY(inside, coord, n, u_shadow_map_mu, u_depth_raw_mu, u_exit_raw_mu), 0.0);
 #endif
 #endif
 }

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...scene.model import DirectionalLight
 from .. import programs
 from ..lightview import set_light_uniforms
 from .base import RenderPass, colour_target
+from .rsm import is_soft
 
 # Shadow-map offsets in texels of the light's map (its world size near the scene).
 NORMAL_OFFSET_TEXELS = 0.5
@@ -21,7 +21,9 @@ class ShadePass(RenderPass):
     reads = {"gbuffer": "GBuffer of the receivers", "light": "the light", "view": "its LightView",
              "shadow_map": "its RSM depth (rho's: O casts; mu's: the real scene alone)",
              "shadow_map_mu": "mu's RSM depth as well, or None: then both at once, rho's into the first "
-                              "target and mu's into the second"}
+                              "target and mu's into the second",
+             "exit_depth": "a soft light's: its RSM's exit depth (rsm.py); None for a hard light",
+             "exit_depth_mu": "with shadow_map_mu, a soft light's: mu's exit depth"}
     writes = {"irradiance": "framebuffer of an rgba32f target (two with shadow_map_mu), added to"}
     options = {"clear": "clear the target first (the first light)"}
 
@@ -47,11 +49,14 @@ class ShadePass(RenderPass):
         """A framebuffer drawing into rho's and mu's direct-irradiance targets at once."""
         return self.ctx.framebuffer(color_attachments=[rho_tex, mu_tex])
 
-    def run(self, *, gbuffer, light, view, shadow_map, irradiance, clear: bool, shadow_map_mu=None) -> None:
+    def run(self, *, gbuffer, light, view, shadow_map, irradiance, clear: bool, shadow_map_mu=None,
+            exit_depth=None, exit_depth_mu=None) -> None:
         import moderngl
 
-        soft = isinstance(light, DirectionalLight) and light.angular_radius_deg > 0.0
+        soft = is_soft(light)
         pair = shadow_map_mu is not None
+        if soft and (exit_depth is None or (pair and exit_depth_mu is None)):
+            raise ValueError("a soft light's shade needs its maps' exit depths")
         key = (soft, pair)
         ctx, prog = self.ctx, self.programs[key]
         irradiance.use()
@@ -85,10 +90,14 @@ class ShadePass(RenderPass):
             shadow_map.use(3)
             self.raw_depth.use(3)
             prog["u_depth_raw"].value = 3
+            exit_depth.use(6)
+            prog["u_exit_raw"].value = 6
             if pair:
                 shadow_map_mu.use(5)
                 self.raw_depth.use(5)
                 prog["u_depth_raw_mu"].value = 5
+                exit_depth_mu.use(7)
+                prog["u_exit_raw_mu"].value = 7
             prog["u_depth_span_m"].value = float(view.depth_span_m)
             prog["u_map_size_m"].value = float(view.texel_size_m * shadow_map.size[0])
             prog["u_light_basis"].write(view.basis.T.astype("f4").tobytes())  # as rsm.py: rows -> GLSL rows
