@@ -112,9 +112,9 @@ class RSMPass(RenderPass):
         ctx.disable(moderngl.DEPTH_TEST)
 
     def _draw_exit(self, meshes, view: LightView, rsm: RSMTargets) -> None:
-        """The exit depth: the meshes again, each fragment no more than a texel's
-        depth behind the map's first surface discarded (depth peeling, whatever
-        the triangles' winding)."""
+        """The exit depth: the meshes again, each fragment of another mesh than the
+        map's first surface's, or no more than a texel's depth behind it,
+        discarded (depth peeling, whatever the triangles' winding)."""
         import moderngl
 
         prog = self.exit_prog
@@ -124,12 +124,15 @@ class RSMPass(RenderPass):
         rsm.depth.use(1)
         self.raw_depth.use(1)
         prog["u_front_depth"].value = 1
+        rsm.pos_id.use(2)
+        prog["u_front_pos_id"].value = 2
         # A texel's width of depth: the same surface again (a shared edge, a
         # duplicated face) is not a second one.
         prog["u_peel_depth"].value = float(view.texel_size_m / view.depth_span_m)
         prog["u_clip_from_world"].write(view.view_proj.T.astype("f4").tobytes())
         for mesh in meshes:
             mesh.set_material_uniforms(prog, texture_unit=0)
+            prog["u_object_id"].value = mesh.object_id
             mesh.vao_for(self.ctx, prog).render(moderngl.TRIANGLES)
         self.raw_depth.clear(1)
 
