@@ -24,11 +24,11 @@ class RSMTargets:
     depth: object
     fbo: object
     resolution: int
+    # The second surface's depth (window depth, 1 where there is none) and the
+    # framebuffer drawing it: made with the depth, drawn for soft lights only.
+    exit_depth: object
+    exit_fbo: object
     owns_colour: bool = True  # False: the colour targets are another RSMTargets'
-    # The second surface's depth (window depth, 1 where there is none), drawn for
-    # soft lights only, and the framebuffer drawing it.
-    exit_depth: object = None
-    exit_fbo: object = None
 
     def release(self) -> None:
         colour = (self.pos_id, self.normal, self.flux, self.flux_in) if self.owns_colour else ()
@@ -86,7 +86,7 @@ class RSMPass(RenderPass):
         exit_depth.repeat_x = exit_depth.repeat_y = False
         exit_depth.label = f"rsm.{label}.exit_depth"
         exit_fbo = self.ctx.framebuffer(depth_attachment=exit_depth)
-        return RSMTargets(*colour, depth, fbo, resolution, owns_colour, exit_depth, exit_fbo)
+        return RSMTargets(*colour, depth, fbo, resolution, exit_depth, exit_fbo, owns_colour)
 
     def run(self, *, meshes, light, view: LightView, rsm: RSMTargets) -> None:
         import moderngl
