@@ -5,11 +5,11 @@ The radiance is L(d) = L0 (1 + gain max(0, d . toward)) above the horizon, with
 ``toward`` the direction to the window (the file's sun, reversed): gain 0 is a
 uniform sky, a larger gain puts more of the fill on the window's side. L0 is set
 per channel so that the sky gives a horizontal desk the irradiance ``--irradiance``
-(W/m^2; by default the file's crisp fill from above: a uniform sky then has
-L0 = E / pi). The grid is scene/environment.py's: column c at phi = 2 pi (c + 0.5) / W,
+(W/m^2). The defaults make examples/desk/fill_sky.hdr: gain 50 and 35 % of the lit
+desk's irradiance (docs/desk.md, "Fill light: the window's sky"). The grid is scene/environment.py's: column c at phi = 2 pi (c + 0.5) / W,
 row r at theta = pi (r + 0.5) / H, d = (sin theta sin phi, cos theta, -sin theta cos phi).
 
-Usage: python scripts/desk_fill_sky.py [--gain G] [--out HDR]   (default examples/desk/fill_sky.hdr)
+Usage: python scripts/desk_fill_sky.py [--gain G] [--irradiance R G B] [--out HDR]   (defaults: the file's sky, examples/desk/fill_sky.hdr)
 """
 
 from __future__ import annotations
@@ -23,7 +23,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 SIZE = (256, 128)  # scene/environment.py's BIN_SIZE: the bins take the pixels one for one
-FILL_W_M2 = (0.405, 0.385, 0.395)  # the crisp fill from above it replaces (examples/desk/scene.toml)
+FILL_W_M2 = (0.405, 0.385, 0.395)  # the crisp fill from above it replaced, 25 % of the lit desk
+GAIN = 50.0  # the file's sky
+SKY_W_M2 = tuple(round(e * 0.35 / 0.25, 3) for e in FILL_W_M2)  # 35 % of the lit desk: (0.567, 0.539, 0.553)
 TOWARD_WINDOW = (0.8627, 0.5, -0.0755)  # minus the sun's travel direction
 
 
@@ -41,8 +43,8 @@ def sky(gain: float, irradiance_w_m2, size=SIZE, toward=TOWARD_WINDOW) -> np.nda
 
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--gain", type=float, default=0.0, help="the window side's extra (0: uniform)")
-    parser.add_argument("--irradiance", type=float, nargs=3, default=FILL_W_M2, help="on the desk, W/m^2 (rgb)")
+    parser.add_argument("--gain", type=float, default=GAIN, help="the window side's extra (0: uniform)")
+    parser.add_argument("--irradiance", type=float, nargs=3, default=SKY_W_M2, help="on the desk, W/m^2 (rgb)")
     parser.add_argument("--out", type=Path, default=ROOT / "examples" / "desk" / "fill_sky.hdr")
     args = parser.parse_args(argv)
     image = sky(args.gain, args.irradiance)

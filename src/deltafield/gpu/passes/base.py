@@ -56,6 +56,14 @@ def bind_textures(prog, textures: dict, first_unit: int = 0) -> None:
             prog[name].value = unit
 
 
+def raw_depth_sampler(ctx):
+    """A sampler reading a depth texture as a value (nearest, clamped), not compared:
+    a soft light's blocker search, the exit pass's peel."""
+    import moderngl
+
+    return ctx.sampler(filter=(moderngl.NEAREST, moderngl.NEAREST), repeat_x=False, repeat_y=False, compare_func="")
+
+
 def colour_target(ctx, size, label: str):
     """An rgba32f texture read with nearest sampling, and a framebuffer drawing into it."""
     import moderngl

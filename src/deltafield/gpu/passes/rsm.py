@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from ...scene.model import DirectionalLight
 from .. import programs
 from ..lightview import LightView, set_light_uniforms
-from .base import RenderPass
+from .base import RenderPass, raw_depth_sampler
 
 
 @dataclass
@@ -43,14 +43,10 @@ class RSMPass(RenderPass):
     writes = {"rsm": "RSMTargets (cleared first)"}
 
     def __init__(self, ctx):
-        import moderngl
-
         super().__init__(ctx)
         self.prog = programs.program(ctx, "rsm", ("vert", "frag"), vertex="mesh")
         self.exit_prog = programs.program(ctx, "rsm_exit", ("vert", "frag"), vertex="mesh")
-        # The map's depth read as a value, not compared (the exit pass peels it).
-        self.raw_depth = ctx.sampler(filter=(moderngl.NEAREST, moderngl.NEAREST), repeat_x=False, repeat_y=False,
-                                     compare_func="")
+        self.raw_depth = raw_depth_sampler(ctx)  # the exit pass peels the map's depth
 
     def make_targets(self, resolution: int, label: str) -> RSMTargets:
         import moderngl

@@ -7,7 +7,7 @@ import numpy as np
 
 from .. import programs
 from ..lightview import set_light_uniforms
-from .base import RenderPass, colour_target
+from .base import RenderPass, colour_target, raw_depth_sampler
 from .rsm import is_soft
 
 # Shadow-map offsets in texels of the light's map (its world size near the scene).
@@ -28,8 +28,6 @@ class ShadePass(RenderPass):
     options = {"clear": "clear the target first (the first light)"}
 
     def __init__(self, ctx):
-        import moderngl
-
         super().__init__(ctx)
         # The hard test, and the soft one for a light with an angular radius (its own
         # variant); each with one map, or rho's and mu's at once.
@@ -38,9 +36,7 @@ class ShadePass(RenderPass):
                                                         vertex="fullscreen")
                          for soft in (False, True) for pair in (False, True)}
         self.vaos = {key: ctx.vertex_array(prog, []) for key, prog in self.programs.items()}
-        # The shadow map read as depth, not compared (a soft light's blocker search).
-        self.raw_depth = ctx.sampler(filter=(moderngl.NEAREST, moderngl.NEAREST), repeat_x=False, repeat_y=False,
-                                     compare_func="")
+        self.raw_depth = raw_depth_sampler(ctx)  # a soft light's blocker search
 
     def make_target(self, size, label: str = "direct_irradiance"):
         return colour_target(self.ctx, size, label)
