@@ -222,28 +222,39 @@ def test_a_soft_light_gives_the_path_tracers_penumbra(ctx, mi):
 
 
 def test_a_soft_light_keeps_the_lit_floor_and_spreads_the_shadow_edge(ctx):
-    direct = {}
+    """O's shadow, E_rho - E_mu of the paired shade (what the composite adds
+    onto a real receiver), under a crisp and a 4-degree light."""
+    delta = {}
     for degrees in (0.0, 4.0):
         with open_renderer(_soft(demo_scene(160, 120, Settings(method="dr")), degrees), ctx) as renderer:
             renderer.render_frame()
-            direct[degrees] = renderer.read("direct_irradiance").mean(axis=2)
+            e_rho, e_mu = (renderer.read(name).mean(axis=2) for name in ("direct_irradiance", "direct_irradiance_mu"))
+            delta[degrees] = e_rho - e_mu
             real = ~renderer.images().mask
-    crisp, soft = direct[0.0], direct[4.0]
-    lit = real & (crisp > 0.5 * crisp[real].max())
-    # Far from any blocker the blocker search finds none: the same irradiance, bit for bit.
-    assert np.mean(soft[lit] == crisp[lit]) > 0.8
+    crisp, soft = delta[0.0], delta[4.0]
+    # Far from O's shadow the delta is exactly zero, soft or crisp.
+    far = real & (crisp == 0.0)
+    assert np.mean(soft[far] == 0.0) > 0.8
     # Along the shadow's edge light reaches into the umbra and leaves the lit side: a penumbra,
-    # which only moves light about.
-    umbra_lit = real & (crisp == 0.0) & (soft > 0.05 * crisp[real].max())
-    lit_dimmed = lit & (soft < 0.95 * crisp)
-    assert umbra_lit.sum() > 30 and lit_dimmed.sum() > 30
+    # which only moves light about. (e_mu: the table's light without O, the last light's.)
+    lit_level = np.median(e_mu[real & (e_mu > 0.0)])
+    umbra = real & (crisp < -0.9 * lit_level)
+    umbra_lit = umbra & (soft > crisp + 0.05 * lit_level)
+    lit_dimmed = far & (soft < -0.05 * lit_level)
+    # measured 185 / 21 / 26 pixels; crisp against crisp, both would be 0
+    assert umbra.sum() > 100 and umbra_lit.sum() > 10 and lit_dimmed.sum() > 10
     assert soft[real].sum() == pytest.approx(crisp[real].sum(), rel=0.03)
 
 
-@pytest.mark.parametrize("degrees", [0.0, 4.0])
+@pytest.mark.parametrize("degrees", [0.0, 4.0, 12.0])
 def test_rho_and_mu_shaded_in_one_pass_equal_two_passes(ctx, monkeypatch, degrees):
     """The paired shade (both maps, two targets) gives each target what its own pass
-    gives, bit for bit, for a hard and a soft light."""
+    gives, bit for bit, for a hard light. For a soft one, outside the cones from
+    the receivers to the disc that can meet O, both take the plain test alike
+    (shade.frag.glsl): there the difference is zero, where the two separate
+    percentage-closer passes leave a trace of O at a few pixels (a real blocker
+    beside O's texels moves rho's penumbra estimate); elsewhere each target is
+    its own pass's, bit for bit."""
     from deltafield.methods.base import Renderer
 
     def read(renderer):
@@ -264,7 +275,47 @@ def test_rho_and_mu_shaded_in_one_pass_equal_two_passes(ctx, monkeypatch, degree
     with open_renderer(scene, ctx) as renderer:
         separate = read(renderer)
     assert paired[0].any() and not np.array_equal(paired[0], paired[1])  # O's shadow is in rho's only
-    assert np.array_equal(paired[0], separate[0]) and np.array_equal(paired[1], separate[1])
+    if degrees == 0.0:
+        assert np.array_equal(paired[0], separate[0]) and np.array_equal(paired[1], separate[1])
+        return
+    plain = np.any(paired[0] != separate[0], axis=-1)
+    assert plain.any()  # the card's shadow, far from O's
+    assert np.array_equal(paired[0][plain], paired[1][plain])
+    assert np.array_equal(paired[1][~plain], separate[1][~plain])
+    delta_paired, delta_separate = paired[0] - paired[1], separate[0] - separate[1]
+    moved = np.any(delta_paired != delta_separate, axis=-1)
+    assert np.all(delta_paired[moved] == 0.0)
+    # measured: 2 pixels and 0.07 % of the delta's magnitude at 4 degrees, 28 and 0.7 % at 12
+    assert moved.sum() < 60
+    assert np.abs(delta_paired - delta_separate).sum() < 0.015 * np.abs(delta_separate).sum()
+
+
+@pytest.mark.parametrize("degrees", [4.0, 12.0])
+def test_the_soft_region_holds_every_receiver_o_changes(ctx, monkeypatch, degrees):
+    """shade.py draws the soft test only within soft_region_px's screen box:
+    drawn everywhere, rho's and mu's irradiance differ only inside it, and the
+    box leaves out much of the screen."""
+    from deltafield.gpu.passes import shade
+
+    scene = _soft(demo_scene(160, 120, Settings(method="dr")), degrees)
+    regions = []
+    real_region = shade.soft_region_px
+
+    def everywhere(*args):
+        regions.append(real_region(*args))
+        return None
+
+    monkeypatch.setattr(shade, "soft_region_px", everywhere)
+    with open_renderer(scene, ctx) as renderer:
+        renderer.render_frame()
+        e_rho, e_mu = renderer.read("direct_irradiance"), renderer.read("direct_irradiance_mu")
+    (x, y, w, h), = regions
+    assert 0 < w * h < 0.4 * 160 * 120  # measured 0.23 at 4 degrees, 0.31 at 12
+    changed = np.any(e_rho != e_mu, axis=-1)  # read() rows: top first
+    rows, cols = np.nonzero(changed)
+    assert len(rows) > 100
+    gl_rows = 120 - 1 - rows
+    assert cols.min() >= x and cols.max() < x + w and gl_rows.min() >= y and gl_rows.max() < y + h
 
 
 def test_spot_light_keeps_the_contact_shadow_of_a_small_cube(ctx):

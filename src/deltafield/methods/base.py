@@ -131,6 +131,8 @@ class Renderer:
         self.synthetic_inside = [m for m in scene.synthetic if _overlaps(m.bounds_world(), (lo, hi))]
         self.synthetic = [upload(ctx, m, len(self.real) + i + 1, True) for i, m in enumerate(self.synthetic_inside)]
         self.scene_lo, self.scene_hi = scene_bounds(scene)
+        self.object_points_world = (np.concatenate([m.vertices_world for m in self.synthetic_inside])
+                                    if self.synthetic_inside else None)
         self.views = self._views()
         size = (scene.camera.width, scene.camera.height)
         self.rsm_rho = self.rsm_pass.make_targets(s.rsm_resolution, "rho")
@@ -309,7 +311,10 @@ class Renderer:
         if rho and mu:
             self.shade_pass.run(gbuffer=gbuffer, light=light, view=view, shadow_map=self.rsm_rho.depth,
                                 shadow_map_mu=self.rsm_mu.depth, exit_depth=self.rsm_rho.exit_depth,
-                                exit_depth_mu=self.rsm_mu.exit_depth, irradiance=self.direct_pair_fbo, clear=clear)
+                                exit_depth_mu=self.rsm_mu.exit_depth, irradiance=self.direct_pair_fbo, clear=clear,
+                                object_points_world=self.object_points_world,
+                                receiver_bounds_world=(self.scene_lo, self.scene_hi),
+                                clip_from_world=self.clip_from_world)
             return
         if rho:
             self.shade_pass.run(gbuffer=gbuffer, light=light, view=view, shadow_map=self.rsm_rho.depth,

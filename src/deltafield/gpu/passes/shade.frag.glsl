@@ -37,6 +37,13 @@ uniform float u_tan_radius;      // tan a
 uniform float u_depth_span_m;    // metres per unit of window depth
 uniform float u_map_size_m;      // the map's edge in metres
 uniform mat3 u_light_basis;      // rows: right, up, forward (travel) of the light's map
+#if SHADE_PAIR
+// O's footprint in the map (window xy: min, max; empty without O): rho's maps
+// are mu's outside it, the texels O covers. And the window depth of O's point
+// nearest the light.
+uniform vec4 u_object_rect;
+uniform float u_object_depth;
+#endif
 
 const int BLOCKER_TAPS = 16;
 const int FILTER_TAPS = 32;
@@ -189,17 +196,39 @@ void main() {
     vec3 coord;
     bool inside = map_coord(p, n, towards_light, cos_in, coord);
 #if SHADE_PAIR && SOFT_SHADOWS
-    // mu's map is rho's without O: its depths are never nearer, so where rho's
-    // search finds no blocker mu's finds none either and both take the plain
-    // test; only receivers near a blocker search mu's map as well.
+    // O can shade a receiver only through the cone from it to the disc: nearer
+    // the light than all of O the cone never reaches O, and beyond it the cone
+    // is (depth below O's nearest point) tan a wide where O begins. Outside it
+    // (two texels more, for the lookup's offsets) rho's and mu's visibility are
+    // one and the same, and the receiver takes the plain test in both: their
+    // difference, all the composite reads of a real receiver, is zero as the
+    // disc's is; only a real shadow's penumbra there is crisp in the two
+    // targets. (Measured from the map's near plane, as the blocker search is,
+    // the search would let O's far texels move a real penumbra in rho alone.)
+    // O's own pixels lie in its footprint, their lookups at most 3.5 texels
+    // nearer the light than their surface (map_coord). shade.py draws this
+    // variant only within the screen box of the receivers it can change.
     float visibility = 1.0, visibility_mu = 1.0;
     if (inside) {
-        vec2 slope = depth_slope(n);
-        vec2 found = blocker_search(coord, slope, u_depth_raw, u_exit_raw);
-        visibility = filtered_visibility(coord, slope, found, u_shadow_map);
-        visibility_mu = found.x == 0.0 ? texture(u_shadow_map_mu, coord)
-                                       : filtered_visibility(coord, slope, blocker_search(coord, slope, u_depth_raw_mu, u_exit_raw_mu),
-                                                             u_shadow_map_mu);
+        float texel = 1.0 / float(textureSize(u_shadow_map, 0).x);
+        float texel_depth = u_map_size_m * texel / u_depth_span_m;
+        float reach = max(coord.z - u_object_depth, 0.0) * u_depth_span_m * u_tan_radius / u_map_size_m
+                      + 2.0 * texel;
+        vec2 gap = max(u_object_rect.xy - coord.xy, coord.xy - u_object_rect.zw);
+        if (max(gap.x, gap.y) > reach || coord.z < u_object_depth - 4.0 * texel_depth) {
+            visibility = texture(u_shadow_map, coord);
+            visibility_mu = visibility;
+        } else {
+            // mu's map is rho's without O: its depths are never nearer, so where
+            // rho's search finds no blocker mu's finds none either and both take
+            // the plain test; only receivers near a blocker search mu's map as well.
+            vec2 slope = depth_slope(n);
+            vec2 found = blocker_search(coord, slope, u_depth_raw, u_exit_raw);
+            visibility = filtered_visibility(coord, slope, found, u_shadow_map);
+            visibility_mu = found.x == 0.0 ? texture(u_shadow_map_mu, coord)
+                                           : filtered_visibility(coord, slope, blocker_search(coord, slope, u_depth_raw_mu, u_exit_raw_mu),
+                                                                 u_shadow_map_mu);
+        }
     }
     out_irradiance = vec4(e * cos_in * visibility, 0.0);
     out_irradiance_mu = vec4(e * cos_in * visibility_mu, 0.0);
