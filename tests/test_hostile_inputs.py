@@ -332,3 +332,89 @@ def test_a_bad_colour_names_its_key_not_pydantics_union_member(cli, tmp_path):
     doc["real"][0]["albedo"] = [-1e308, 0.5, 0.5]
     line = run_bad(cli, tmp_path, write_toml(tmp_path, doc))
     assert "real[0].albedo[0]: Input should be greater than or equal to 0" in line and "tuple" not in line
+
+
+# -- a second sweep: settings, keys, lights, photos, sizes ------------------------------------
+
+@pytest.mark.parametrize("name, value", [("dvct_gather_scale", True), ("dvct_gather_scale", 2.0),
+                                         ("dvct_real_bounces", True), ("dvct_cones", 32.0)])
+def test_a_choice_setting_takes_its_own_type_only(cli, tmp_path, name, value):
+    """true == 1 and 2.0 == 2 in Python: a choice of integers still refuses them."""
+    line = run_bad(cli, tmp_path, write_toml(tmp_path, _with(lambda d: d["settings"].update({name: value}))))
+    assert f"settings.{name}: must be one of" in line and f"got {value!r}" in line
+
+
+@pytest.mark.parametrize("key, shown", [('"has space"', '"has space"'), ('"a.b"', '"a.b"'),
+                                        ('"w\\u001b[31mred"', '"w\\x1b[31mred"'), ("'lit'", "lit")])
+def test_an_unknown_quoted_key_is_named_with_its_line(cli, tmp_path, key, shown):
+    text = write_toml(tmp_path, base()).read_text().replace("[camera]\n", f"[camera]\n{key} = 1\n", 1)
+    scene = tmp_path / "quoted.toml"
+    scene.write_text(text)
+    line = run_bad(cli, tmp_path, scene)
+    number = text.splitlines().index(f"{key} = 1") + 1
+    assert line.endswith(f"quoted.toml:{number}: unknown key 'camera.{shown}'"), line
+    assert "\x1b" not in line
+
+
+def test_an_environment_beyond_the_radiometric_limit_is_refused(cli, tmp_path):
+    """1e30 W/(m^2 sr) times 1e9 overflows float32: refused by name, not rendered darker."""
+    (tmp_path / "sky.exr").write_bytes(encode_exr(np.full((16, 32, 3), 1e30, np.float32)))
+    doc = _with(lambda d: d.update(lights=[{"type": "environment", "path": "sky.exr", "scale": 1e9}]))
+    line = run_bad(cli, tmp_path, write_toml(tmp_path, doc))
+    assert "sky.exr: scale:" in line and "beyond the 1e+09" in line
+
+
+def test_light_registration_to_a_black_photo_is_refused(cli, tmp_path):
+    (tmp_path / "black.exr").write_bytes(encode_exr(np.zeros((H, W, 3), np.float32)))
+    doc = _with(lambda d: (d.update(background={"image": "black.exr"}),
+                           d["settings"].update(light_registration="scale_and_white_balance")))
+    line = run_bad(cli, tmp_path, write_toml(tmp_path, doc))
+    assert "settings.light_registration: the photo is black" in line
+
+
+def test_a_warning_on_the_way_to_an_error_is_not_printed(cli, tmp_path):
+    """An 8-bit probe is read with a warning; the zero light direction after it is the one line."""
+    import cv2
+
+    ok, png = cv2.imencode(".png", np.full((32, 64, 3), 200, np.uint8))
+    (tmp_path / "probe.png").write_bytes(png.tobytes())
+    doc = _with(lambda d: d.update(lights=[{"type": "probe", "path": "probe.png", "lights": 4, "model": "latlong"},
+                                          {"type": "directional", "direction": [0.0, 0.0, 0.0],
+                                           "irradiance": [1.0, 1.0, 1.0]}]))
+    line = run_bad(cli, tmp_path, write_toml(tmp_path, doc))
+    assert "lights[1].direction" in line
+
+
+@pytest.mark.parametrize("exposure", [1.0, 2.0])
+def test_delta_exr_is_the_composite_minus_the_photo_at_its_exposure(cli, tmp_path, exposure):
+    from deltafield.imageio import read_exr
+
+    photo = np.full((H, W, 3), 0.25, np.float32)
+    (tmp_path / "photo.exr").write_bytes(encode_exr(photo))
+    doc = _with(lambda d: (d.update(background={"image": "photo.exr"}), d["settings"].update(exposure=exposure)))
+    out = tmp_path / "out"
+    assert cli("render", write_toml(tmp_path, doc), "--out", out).rc == 0
+    composite, delta = read_exr(out / "composite.exr"), read_exr(out / "delta.exr")
+    np.testing.assert_array_equal(delta, composite - np.float32(exposure) * photo)
+    corner = delta[:4, :4]  # far from the box: the photo as it was, exposed
+    assert np.all(corner == 0.0) and np.any(delta < -0.01)  # and the box's shadow
+
+
+@pytest.mark.parametrize("size", [3e4, 1e5])
+def test_a_real_ground_kilometres_wide_keeps_the_table_in_view(ctx, tmp_path, size):
+    """The camera's near plane follows the volume about O, not a ten-thousandth of a far
+    ground: the table, O and O's shadow render as on a table 1.6 m wide."""
+    from deltafield.scene.loader import load_scene
+    from helpers import fresh_images
+
+    images = {}
+    for width in (1.6, size):
+        doc = _with(lambda d: d["real"][0].update(size=[width, width]))
+        scene = load_scene(write_toml(tmp_path, doc, f"ground_{width:g}.toml"))
+        images[width] = fresh_images(scene, ctx)
+    small, large = images[1.6], images[size]
+    box = small.mask
+    assert box.sum() > 20 and (large.mask != box).sum() <= 0.1 * box.sum()  # depth precision at the box's foot
+    shadow_small = (small.composite - small.background).mean(axis=-1) < -0.05
+    shadow_large = (large.composite - large.background).mean(axis=-1) < -0.05
+    assert shadow_small.sum() > 20 and (shadow_small & shadow_large).sum() > 0.8 * shadow_small.sum()

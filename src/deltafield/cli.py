@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             return int(args._module.run(args) or 0)
         except (InputError, GPUError) as exc:
-            print_collected(caught)
+            # Bad input is one line: the warnings raised on the way to it are dropped.
             caught.clear()
             print(f"deltafield: error: {printable(exc)}", file=sys.stderr)
             return 2

@@ -50,7 +50,9 @@ def volume_overlay(scene: Scene, grid, image_linear: np.ndarray, volume_dc: np.n
 
 
 def frame_files(scene: Scene, grid, images: FrameImages, timings: dict) -> dict[str, bytes]:
-    delta = images.composite - images.background
+    # What O changes in the image as written: the photo at the same exposure
+    # (the composite's exposure applies to the photo's pixels too).
+    delta = images.composite - np.float32(scene.settings.exposure) * images.background
     return {
         "composite.png": encode_png(srgb8(images.composite)),
         "composite.exr": encode_exr(images.composite),

@@ -160,7 +160,12 @@ def fit_light_scale(photo, render, mask, mode: str = "scale", *, robust: bool = 
     else:
         rgb, keep = _robust_ratio(p, r, robust, outlier_ratio, iterations)
         s = float(LUMINANCE @ rgb)
-        wb = rgb / s
+        wb = rgb / s if s > 0.0 else np.ones(3)
+    if not (np.isfinite(s) and s > 0.0):
+        # Every light scaled to nothing would leave a black frame with a report of NaN.
+        raise InputError(f"settings.light_registration: the photo is black where the render lights the real surfaces "
+                         f"({considered} pixels): no scale of the lights matches it (is it the right photo, "
+                         "exposed, and linear?)")
     used = keep if np.any(keep) else np.ones(len(p), dtype=bool)
     rms_before = float(np.sqrt(np.mean((p[used] - r[used]) ** 2)))
     rms_after = float(np.sqrt(np.mean((p[used] - rgb * r[used]) ** 2)))

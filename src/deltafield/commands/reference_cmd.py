@@ -179,7 +179,7 @@ def run(args: argparse.Namespace) -> int:
         result = render_reference(scene, args.spp, args.max_depth, args.seed, tile_px,
                                   tile_renders=[parts[tile.index] for tile in tiles])
     background = result.mu if use_mu else scene.background_rgb
-    write_files_atomically(args.out, reference_files(background, result))
+    write_files_atomically(args.out, reference_files(background, result, scene.settings.exposure))
     if tiles is not None:
         store.remove()
     seconds = sum(result.seconds.values())

@@ -43,11 +43,23 @@ def project_points(camera: Camera, pos_world: np.ndarray) -> np.ndarray:
     return np.stack([u, v], axis=1)
 
 
-def depth_range(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> tuple[float, float]:
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    zc = (corners @ camera.world_to_camera[:3, :3].T + camera.world_to_camera[:3, 3])[:, 2]
+def depth_range(camera: Camera, lo: np.ndarray, hi: np.ndarray, focus=None) -> tuple[float, float]:
+    """(near, far) camera depths holding the box (lo, hi), near at most a
+    ten-thousandth of far; with ``focus`` = (lo, hi), a box that must not be cut
+    (the volume about O), near also at most half its nearest depth: a real
+    ground 100 km wide under a tabletop would otherwise put near 10 m away."""
+    def depths(a, b):
+        corners = np.array([[x, y, z] for x in (a[0], b[0]) for y in (a[1], b[1]) for z in (a[2], b[2])])
+        return (corners @ camera.world_to_camera[:3, :3].T + camera.world_to_camera[:3, 3])[:, 2]
+
+    zc = depths(lo, hi)
     z_far = max(float(zc.max()) * 1.05, 1e-3 * float(np.linalg.norm(np.asarray(hi) - np.asarray(lo))))
     z_near = max(float(zc.min()) * 0.95, z_far * 1e-4)
+    if focus is not None:
+        zf = depths(*focus)
+        extent = float(np.linalg.norm(np.asarray(focus[1]) - np.asarray(focus[0])))
+        keep = 0.5 * float(zf.min()) if zf.min() > 0.0 else 1e-3 * extent
+        z_near = min(z_near, max(keep, z_far * 1e-7))
     return z_near, z_far
 
 

@@ -79,6 +79,10 @@ def spot_view(light: SpotLight, scene_lo, scene_hi, box_lo, box_hi, res: int) ->
     # small scene keeps it in its map (tests/test_invariance.py).
     z_far = max(float(corners[:, 2].max()), 1e-3 * float(np.linalg.norm(hi - lo))) * 1.01
     z_near = z_far * 1e-3
+    # Never beyond half the volume's nearest depth (a real ground 100 km wide
+    # would put the near plane 100 m out, past O and its shadow).
+    if box[:, 2].min() > 0.0:
+        z_near = min(z_near, max(0.5 * float(box[:, 2].min()), z_far * 1e-7))
     view = np.eye(4)
     view[:3, :3] = basis
     view[:3, 3] = -basis @ pos

@@ -155,7 +155,8 @@ class Renderer:
         self.photo_remap = cam.undistort_remap(scene.camera)
         self.remap = ctx.texture(size, 2, self.photo_remap.tobytes(), dtype="f4")
         self.remap.label = "remap"
-        self.z_near, self.z_far = cam.depth_range(scene.camera, self.scene_lo, self.scene_hi)
+        self.z_near, self.z_far = cam.depth_range(scene.camera, self.scene_lo, self.scene_hi,
+                                                  (self.grid.origin_world, self.grid.max_world))
         self.clip_from_world = cam.clip_from_world(scene.camera, self.z_near, self.z_far)
         self.set_up_method()
         self.static_ms = self._rebuild_static()
@@ -459,7 +460,8 @@ class Renderer:
         if not (np.array_equal(old.K, camera.K) and np.array_equal(old.distortion, camera.distortion)):
             self.photo_remap = cam.undistort_remap(camera)
             self.remap.write(self.photo_remap.tobytes())
-        self.z_near, self.z_far = cam.depth_range(camera, self.scene_lo, self.scene_hi)
+        self.z_near, self.z_far = cam.depth_range(camera, self.scene_lo, self.scene_hi,
+                                                  (self.grid.origin_world, self.grid.max_world))
         self.clip_from_world = cam.clip_from_world(camera, self.z_near, self.z_far)
         self._set_background(self.render_real_scene() if background_rgb is None else background_rgb)
 

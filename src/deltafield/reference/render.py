@@ -437,13 +437,18 @@ def differential_composite(
 REFERENCE_FILES = ("composite.exr", "composite.png", "delta.exr", "mask.png", "mu.exr", "rho.exr")
 
 
-def reference_files(background: np.ndarray, result: ReferenceRender) -> dict[str, bytes]:
+def reference_files(background: np.ndarray, result: ReferenceRender, exposure: float = 1.0) -> dict[str, bytes]:
     """The encoded files of a reference folder (REFERENCE_FILES): the composite
     over ``background``, its delta, O's mask and the path-traced mu and rho,
-    as ``deltafield reference`` writes them and ``deltafield compare`` reads them."""
+    as ``deltafield reference`` writes them and ``deltafield compare`` reads them.
+    ``exposure`` (the scene's) scales the composite and its delta as ``render``
+    scales its own; mu and rho stay radiance."""
     from ..imageio import encode_exr, encode_png, srgb8
 
-    composite, delta = differential_composite(background, result.mu, result.rho, result.object_mask)
+    e = np.float32(exposure)
+    composite, delta = differential_composite(np.asarray(background, dtype=np.float32) * e,
+                                              np.asarray(result.mu, dtype=np.float32) * e,
+                                              np.asarray(result.rho, dtype=np.float32) * e, result.object_mask)
     return {
         "composite.exr": encode_exr(composite),
         "composite.png": encode_png(srgb8(composite)),

@@ -262,7 +262,26 @@ def load_environment(path, model: str = "latlong", scale: float = 1.0, rotate_de
     # As the probe's median cut: a fisheye looking up sees the ground near its rim, a
     # latlong panorama is a whole sphere.
     min_elevation = (-90.0 if model == "latlong" else 0.0) if min_elevation_deg is None else float(min_elevation_deg)
-    return EnvironmentLight(image, mapping, float(scale), min_elevation, source)
+    light = EnvironmentLight(image, mapping, float(scale), min_elevation, source)
+    _check_irradiance(light, image, source)
+    return light
+
+
+def _check_irradiance(light: EnvironmentLight, image: np.ndarray, source: str) -> None:
+    """The scene format's rule for every light (docs/scene-format.md, "Numbers"):
+    the irradiance it can give a surface within MAX_RADIOMETRIC, here the whole
+    sphere's (no plane gets more), so that float32 carries it through."""
+    from .schema import MAX_RADIOMETRIC
+
+    peak = float(np.max(image)) * light.scale if image.size else 0.0
+    g = light._geometry
+    with np.errstate(over="ignore", invalid="ignore"):
+        whole_sphere = light.scale * np.einsum("hw,hwc->c", g.omega_sr, image.astype(np.float64))
+    if not (math.isfinite(peak) and np.all(np.isfinite(whole_sphere))) or float(whole_sphere.max()) > MAX_RADIOMETRIC:
+        worst = float(whole_sphere.max()) if np.all(np.isfinite(whole_sphere)) else math.inf
+        raise InputError(f"{source}: scale: the probe's light times scale ({light.scale:g}) sums to {worst:.3g} W/m^2 "
+                         f"over the sphere, beyond the {MAX_RADIOMETRIC:g} any light may give "
+                         "(docs/scene-format.md); lower scale")
 
 
 def _latlong_index(d: np.ndarray, w: int, h: int) -> tuple[np.ndarray, np.ndarray]:

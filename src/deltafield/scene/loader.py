@@ -50,7 +50,7 @@ def load_scene(path: str | Path, background: Literal["mu"] | None = "mu") -> Sce
     try:
         spec = SceneSpec.model_validate(raw)
     except ValidationError as exc:
-        raise InputError(_describe(path, text, exc)) from None
+        raise InputError(_describe(path, text, exc, raw)) from None
     _check_settings_used(spec, path, text)
     return build_scene(spec, path.parent, str(path))
 
@@ -71,12 +71,12 @@ def _check_settings_used(spec: SceneSpec, path: Path, text: str) -> None:
         raise InputError(f"{where}: settings.{name}: the {method} does not read it (a setting of {users})")
 
 
-def _describe(path: Path, text: str, exc: ValidationError) -> str:
+def _describe(path: Path, text: str, exc: ValidationError, raw=None) -> str:
     errors = exc.errors()
     # A misspelled required key shows as both missing and unknown: name the typo.
     err = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
-    loc = [part for part in err["loc"] if not (isinstance(part, str) and _is_union_tag(part))]
-    field = ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in loc).replace(".[", "[")
+    loc = _keys_of(err["loc"], raw)
+    field = ".".join(f"[{p}]" if isinstance(p, int) else _shown_key(p) for p in loc).replace(".[", "[")
     line = _line_of(text, loc)
     where = f"{path}:{line}" if line else str(path)
     if err["type"] == "extra_forbidden":
@@ -97,8 +97,38 @@ def _is_union_tag(part: str) -> bool:
     return part in _UNION_TAGS or not part.isidentifier()
 
 
+def _keys_of(loc, raw) -> list:
+    """The parts of a pydantic location that are the file's keys and indices:
+    walked through the parsed file where there is one (a key may be any
+    string, "has space" too), else without the union tags."""
+    if raw is None:
+        return [p for p in loc if not (isinstance(p, str) and _is_union_tag(p))]
+    keys, node = [], raw
+    for part in loc:
+        if isinstance(part, int) and isinstance(node, list) and 0 <= part < len(node):
+            keys.append(part)
+            node = node[part]
+        elif isinstance(part, str) and isinstance(node, dict) and part in node:
+            keys.append(part)
+            node = node[part]
+        elif isinstance(part, str) and _is_union_tag(part):
+            continue
+        else:  # below the data (a missing key): what pydantic names
+            keys.append(part)
+            node = None
+    return keys
+
+
+def _shown_key(key: str) -> str:
+    """A key as the file would write it: bare where it can be, else quoted, with
+    anything unprintable escaped (a message is one line, and no terminal codes)."""
+    if re.fullmatch(r"[A-Za-z0-9_\-]+", key):
+        return key
+    return '"' + key.encode("unicode_escape").decode("ascii").replace('"', '\\"') + '"'
+
+
 _HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.\-]+)\s*\]\]?")
-_KEY = re.compile(r"([A-Za-z0-9_\-]+)\s*=")
+_KEY = re.compile(r"""("[^"\n]*"|'[^'\n]*'|[A-Za-z0-9_\-]+)\s*=""")
 
 
 def _line_of(text: str, loc: list) -> int | None:
@@ -125,6 +155,8 @@ def _line_of(text: str, loc: list) -> int | None:
                 best = best or number
             continue
         for key in _KEY.findall(stripped):
+            if key[:1] in "\"'":
+                key = key[1:-1] if key[:1] == "'" else _toml_basic_string(key[1:-1])
             path = table + [key]
             if table_index is not None and indices and table_index != indices[0]:
                 continue
@@ -133,6 +165,14 @@ def _line_of(text: str, loc: list) -> int | None:
             if key == keys[-1] and set(table) <= set(keys):
                 best = best or number
     return best
+
+
+def _toml_basic_string(body: str) -> str:
+    """A TOML basic string's value (its escapes read), or the body as it is."""
+    try:
+        return tomllib.loads(f'k = "{body}"')["k"]
+    except tomllib.TOMLDecodeError:
+        return body
 
 
 def build_scene(spec: SceneSpec, base: Path, source: str) -> Scene:

@@ -149,7 +149,7 @@ def check_consistency(values: dict) -> None:
 def settings_model():
     """The pydantic model of ``[settings]``: strict types, the declared ranges,
     unknown keys rejected, ``method`` one of the registered methods."""
-    from pydantic import ConfigDict, Field, create_model, model_validator
+    from pydantic import BeforeValidator, ConfigDict, Field, create_model, model_validator
 
     from ..methods.registry import method_names
 
@@ -165,6 +165,10 @@ def settings_model():
             constraint = Field(strict=True, allow_inf_nan=False, **bounds)
         else:
             constraint = Field()
+        if choices(kind):
+            # A choice is matched by equality, where true == 1 and 2.0 == 2: only the choice's own type.
+            fields[f.name] = (Annotated[kind, constraint, BeforeValidator(_own_type_of(choices(kind)))], f.default)
+            continue
         fields[f.name] = (Annotated[kind, constraint], f.default)
 
     def consistent(self):
@@ -173,6 +177,19 @@ def settings_model():
 
     return create_model("SettingsSpec", __config__=ConfigDict(extra="forbid"),
                         __validators__={"_consistent": model_validator(mode="after")(consistent)}, **fields)
+
+
+def _own_type_of(options: tuple):
+    """A validator passing a value whose type is one of ``options``' types (bool is not int)."""
+    kinds = {type(c) for c in options}
+
+    def check(value):
+        if type(value) not in kinds:
+            shown = ", ".join(f'"{c}"' if isinstance(c, str) else f"{c}" for c in options)
+            raise ValueError(f"must be one of {shown}, got {value!r}")
+        return value
+
+    return check
 
 
 def _type_name(kind) -> str:
