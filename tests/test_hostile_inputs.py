@@ -418,3 +418,22 @@ def test_a_real_ground_kilometres_wide_keeps_the_table_in_view(ctx, tmp_path, si
     shadow_small = (small.composite - small.background).mean(axis=-1) < -0.05
     shadow_large = (large.composite - large.background).mean(axis=-1) < -0.05
     assert shadow_small.sum() > 20 and (shadow_small & shadow_large).sum() > 0.8 * shadow_small.sum()
+
+
+def test_sequence_refuses_a_frame_count_beyond_its_names(cli, tmp_path):
+    line = refused(cli, tmp_path / "out", "sequence", write_toml(tmp_path, base()), "--orbit-light", "30",
+                   "--frames", "100000000", "--out", tmp_path / "out")
+    assert line.startswith("deltafield: error: --frames: at most 10000 frames")
+
+
+def test_sequence_reference_depth_needs_a_reference(cli, tmp_path):
+    line = refused(cli, tmp_path / "out", "sequence", write_toml(tmp_path, base()), "--orbit-light", "30",
+                   "--frames", "2", "--reference-max-depth", "5", "--out", tmp_path / "out")
+    assert line.startswith("deltafield: error: --reference-max-depth: only with --reference-spp")
+
+
+def test_compare_refuses_an_empty_out_path(cli, tmp_path):
+    _result_folder(tmp_path / "ref")
+    _result_folder(tmp_path / "cand")
+    line = refused(cli, tmp_path / "out", "compare", tmp_path / "ref", tmp_path / "cand", "--out", "")
+    assert line.startswith("deltafield: error: --out: an empty path")

@@ -75,9 +75,15 @@ def frame_name(index: int, frames: int) -> str:
     return f"frame_{index:0{digits}d}.png"
 
 
+# frame_0000.png .. frame_9999.png: the names sort, and a run stays within days.
+MAX_SEQUENCE_FRAMES = 10_000
+
+
 def check_sequence_args(degrees: float, frames: int, reference_spp: int | None) -> None:
     if frames < 2:
         raise InputError(f"--frames: at least 2 frames are needed for a flicker figure, got {frames}")
+    if frames > MAX_SEQUENCE_FRAMES:
+        raise InputError(f"--frames: at most {MAX_SEQUENCE_FRAMES} frames, got {frames}")
     if not np.isfinite(degrees):
         raise InputError(f"--orbit-light: must be a finite angle, got {degrees}")
     if reference_spp is not None and reference_spp <= 0:

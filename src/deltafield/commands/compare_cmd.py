@@ -36,12 +36,15 @@ def _jsonable(value):
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..errors import InputError
     from ..evaluation.metrics import compare_folders
     from ..imageio import write_files_atomically
 
+    if args.out is not None and not args.out.strip():
+        raise InputError("--out: an empty path; give the file to write the scores to")
     scores = _jsonable(compare_folders(args.reference, args.candidate))
     text = json.dumps(scores, indent=2)
-    if args.out:
+    if args.out is not None:
         from pathlib import Path
 
         out = Path(args.out)

@@ -76,8 +76,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="output folder: frame_NNN.png streamed as rendered, flicker.json when all are done")
     parser.add_argument("--reference-spp", metavar="N", type=int,
                         help="also path-trace every frame with N samples per pixel and subtract its change")
-    parser.add_argument("--reference-max-depth", metavar="D", type=int, default=3,
-                        help="path length of the reference (default 3: direct light and one bounce)")
+    parser.add_argument("--reference-max-depth", metavar="D", type=int,
+                        help="with --reference-spp: path length of the reference (default 3: direct light and "
+                             "one bounce)")
     add_ray_arguments(parser, "frames", DEFAULT_CHUNK_FRAMES,
                       resume_help="with --ray: render only the frames not complete in DIR (then no flicker.json "
                                   "unless every frame was rendered in this run)")
@@ -118,6 +119,11 @@ class FrameWriter:
 def run(args: argparse.Namespace) -> int:
     scene = api.apply_overrides(load_scene(args.scene), setting_overrides(args))
     check_sequence_args(args.orbit_light, args.frames, args.reference_spp)
+    if args.reference_spp is None and args.reference_max_depth is not None:
+        raise InputError("--reference-max-depth: only with --reference-spp (the path-traced orbit it sets the "
+                         "depth of)")
+    if args.reference_max_depth is None:
+        args.reference_max_depth = 3
     if args.reference_spp is not None:
         check_max_depth(args.reference_max_depth, "--reference-max-depth")
     if (Path(args.out) / "flicker.json").is_dir():
