@@ -437,3 +437,18 @@ def test_compare_refuses_an_empty_out_path(cli, tmp_path):
     _result_folder(tmp_path / "cand")
     line = refused(cli, tmp_path / "out", "compare", tmp_path / "ref", tmp_path / "cand", "--out", "")
     assert line.startswith("deltafield: error: --out: an empty path")
+
+
+def test_an_all_black_probe_says_it_gives_no_light_once(cli, tmp_path):
+    (tmp_path / "black.exr").write_bytes(encode_exr(np.zeros((16, 32, 3), np.float32)))
+    run = cli("probe", tmp_path / "black.exr", "--model", "latlong", "--lights", "4", "--out", tmp_path / "out")
+    assert run.rc == 0
+    assert run.err.splitlines() == [f"deltafield: warning: {tmp_path / 'black.exr'}: every pixel is 0: the probe "
+                                    "gives no light (a wrong exposure or file?)"]
+
+
+def test_a_calibration_that_is_a_folder_says_so(cli, tmp_path):
+    (tmp_path / "calib").mkdir()
+    doc = _with(lambda d: (d["camera"].pop("intrinsics"), d["camera"].update(calibration="calib")))
+    line = run_bad(cli, tmp_path, write_toml(tmp_path, doc))
+    assert "calib: a folder, not a calibration file" in line

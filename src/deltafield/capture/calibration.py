@@ -55,6 +55,8 @@ def read_camera_calibration(path: str | Path) -> Calibration:
     import cv2
 
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: a folder, not a calibration file")
     if not path.is_file():
         raise InputError(f"{path}: calibration file not found")
     # OpenCV raises cv2.error, or (OpenCV 5, from its Python binding) a

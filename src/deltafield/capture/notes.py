@@ -34,6 +34,8 @@ def print_collected(caught) -> list[str]:
     for item in caught:
         kind = "note" if issubclass(item.category, Note) else "warning"
         text = printable(" ".join(str(item.message).split()))  # one line, whatever the message held
+        if text in messages:  # the same check met twice on the way (a probe read, then sampled)
+            continue
         print(f"deltafield: {kind}: {text}", file=sys.stderr)
         messages.append(text)
     return messages

@@ -119,6 +119,9 @@ def check_probe_values(image: np.ndarray, source: str) -> None:
             f"{source}: pixel values: {int(neg.any(axis=2).sum())} pixels are negative "
             f"(min {float(image.min()):g}, first at row {r}, column {c}); radiance must be >= 0"
         )
+    if image.size and not np.any(image):
+        warnings.warn(f"{source}: every pixel is 0: the probe gives no light (a wrong exposure or file?)",
+                      stacklevel=2)
 
 
 def _check_lights(lights, source: str) -> int:

@@ -341,8 +341,9 @@ def _make_opencv(k, d, common: dict, source: str) -> ProbeMapping:
     d = np.asarray(d, dtype=np.float64).ravel()
     if k.shape != (3, 3) or not np.all(np.isfinite(k)) or k[0, 0] <= 0.0 or k[1, 1] <= 0.0:
         raise InputError(f"{source}: calibration: K must be a finite 3x3 matrix with positive fx, fy")
-    if d.size > 4 and not np.any(d[4:]):
+    if d.size > 4 and not np.any(d):
         d = d[:4]  # a file with no distortion node reads as five zeros
+    # Five coefficients with the fifth zero are a pinhole calibration's (k1, k2, p1, p2, k3), not k1..k4.
     if d.size != 4 or not np.all(np.isfinite(d)):
         raise InputError(f"{source}: calibration: the OpenCV fisheye model takes 4 coefficients k1..k4, got {d.size}")
     # theta_d(theta) must increase, or two directions would share a pixel. Real
