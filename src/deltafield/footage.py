@@ -59,6 +59,10 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 H264_ENCODERS = ("libx264", "libopenh264")  # what PyAV wheels carry, best first
 FALLBACK_ENCODER = "mpeg4"  # MPEG-4 Part 2: in every FFmpeg build
 DEFAULT_FPS = 30.0  # an image folder has no rate of its own
+# The output rates allowed (--fps, or a video's own): one frame per 100 s to 1000 a second.
+# Every rate in the range survives the rational rounding below (denominators up to
+# 1001) as a non-zero rate within 0.5 % of itself; a rate below it would round to none.
+MIN_FPS, MAX_FPS = 0.01, 1000.0
 MAX_SMOOTHING_FRAMES = 100.0  # a window of +-300 frames (10 s at 30 fps): far beyond smoothing jitter
 VIDEO_NAME, POSES_NAME, FRAMES_DIR = "video.mp4", "poses.json", "frames"
 
@@ -74,7 +78,7 @@ class ImageFolder:
                             if p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith(".") and p.is_file())
         if not self.files:
             raise InputError(f"{folder}: no images in the folder (looked for {', '.join(IMAGE_SUFFIXES)})")
-        self.fps = Fraction(fps if fps is not None else DEFAULT_FPS).limit_denominator(1001)
+        self.fps = frame_rate(fps if fps is not None else DEFAULT_FPS, "--fps", 1001)
 
     def frame_name(self, index: int) -> str:
         return str(self.files[index])
@@ -99,8 +103,11 @@ class VideoFile:
                 raise InputError(f"{path}: no video stream in the file")
             stream = container.streams.video[0]
             rate = stream.average_rate or stream.guessed_rate
-        chosen = fps if fps is not None else (rate if rate else DEFAULT_FPS)
-        self.fps = Fraction(chosen).limit_denominator(1001 * 1000)
+        if fps is not None:
+            self.fps = frame_rate(fps, "--fps", 1001 * 1000)
+        else:
+            self.fps = frame_rate(rate if rate else DEFAULT_FPS, f"{path}: the video's own frame rate", 1001 * 1000,
+                                  hint=": give the output's rate with --fps")
 
     def _open(self):
         import av
@@ -132,12 +139,30 @@ def _ffmpeg_message(exc) -> str:
     return getattr(exc, "strerror", None) or str(exc)
 
 
+def frame_rate(rate, what: str, max_denominator: int, hint: str = "") -> Fraction:
+    """``rate`` (frames per second) as the exact fraction the MP4 and ``time_s`` use,
+    its denominator at most ``max_denominator``; an InputError naming ``what`` unless
+    it lies in [MIN_FPS, MAX_FPS] (a rate near zero would round to 0 frames a second)."""
+    try:
+        value = float(rate)
+    except (TypeError, ValueError, OverflowError):
+        value = math.nan
+    if not (math.isfinite(value) and MIN_FPS <= value <= MAX_FPS):
+        raise InputError(f"{what}: must be a frame rate from {MIN_FPS:g} to {MAX_FPS:g} frames per second, "
+                         f"got {value:g}{hint}")
+    fraction = Fraction(rate).limit_denominator(max_denominator)
+    if fraction <= 0:  # not reached in the range above; a guard for the division by it
+        raise InputError(f"{what}: {value:g} frames per second cannot be represented{hint}")
+    return fraction
+
+
 def open_clip(path: str | Path, fps: float | None = None) -> ImageFolder | VideoFile:
     """The clip at ``path``: a folder of images, or a video file. ``fps``: the
-    frame rate to use (default: the video's own; 30 for a folder)."""
+    frame rate to use (default: the video's own; 30 for a folder), from
+    MIN_FPS to MAX_FPS."""
     path = Path(path)
-    if fps is not None and not (math.isfinite(fps) and 0.0 < fps <= 1000.0):
-        raise InputError(f"--fps: must be a frame rate in (0, 1000], got {fps}")
+    if fps is not None:
+        frame_rate(fps, "--fps", 1001)  # before the clip is opened: the option is wrong whatever the clip
     if path.is_dir():
         return ImageFolder(path, fps)
     if not path.is_file():
@@ -577,9 +602,7 @@ def composite_clip(scene, clip, tracks: list[Track], plans: list[FramePlan], out
     from .methods import open_renderer
 
     out_dir = Path(out_dir)
-    for path in (out_dir / VIDEO_NAME, out_dir / POSES_NAME):
-        if path.is_dir():
-            raise InputError(f"{path}: is a folder, not a file the output can replace")
+    check_output_folder(out_dir)
     encoder = encoder or choose_encoder()[0]
     if source is not None:
         return _write_clip(scene, clip, tracks, plans, out_dir, encoder, source, on_disk, on_frame)
@@ -587,6 +610,44 @@ def composite_clip(scene, clip, tracks: list[Track], plans: list[FramePlan], out
         items = ((index, frame, plans[index]) for index, frame in enumerate(_planned_frames(clip, scene, plans)))
         return _write_clip(scene, clip, tracks, plans, out_dir, encoder,
                            composite_frames(renderer, scene.camera, items), on_disk, on_frame)
+
+
+def check_output_folder(out_dir: str | Path) -> None:
+    """An InputError unless ``out_dir`` can take the output: ``frames/`` there or
+    creatable (what :func:`_write_clip` does, checked without creating anything,
+    so that the command can refuse before it tracks a frame or prints a line),
+    and neither the MP4's name nor poses.json's a folder."""
+    out_dir = Path(out_dir)
+    frames_dir = out_dir / FRAMES_DIR
+    problem = _folder_problem(frames_dir)
+    if problem is not None:
+        raise InputError(f"{frames_dir}: cannot create output folder ({problem})")
+    for path in (out_dir / VIDEO_NAME, out_dir / POSES_NAME):
+        if path.is_dir():
+            raise InputError(f"{path}: is a folder, not a file the output can replace")
+
+
+def _folder_problem(folder: Path) -> str | None:
+    """Why ``folder.mkdir(parents=True, exist_ok=True)`` would fail (as its error
+    would say it), or None; nothing is created. The nearest part of the path that
+    is there must be a folder (the folder itself, or one we may create folders in)."""
+    import errno
+
+    missing = 0
+    part = folder
+    while not os.path.lexists(part):  # False below a regular file too (ENOTDIR)
+        if part.parent == part:
+            break
+        part, missing = part.parent, missing + 1
+    if not part.is_dir():
+        if os.path.islink(part) and not part.exists():  # a dangling link where a folder goes
+            return f"{os.strerror(errno.EEXIST)}: {part} is a link to nothing"
+        if missing == 0:
+            return f"{os.strerror(errno.EEXIST)}: {part} is a file, not a folder"
+        return f"{os.strerror(errno.ENOTDIR)}: {part} is a file, not a folder"
+    if missing and not os.access(part, os.W_OK | os.X_OK):
+        return f"{os.strerror(errno.EACCES)}: no new folder can be made in {part}"
+    return None
 
 
 def _planned_frames(clip, scene, plans: list[FramePlan]) -> Iterator[np.ndarray]:

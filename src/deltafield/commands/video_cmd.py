@@ -66,7 +66,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hold-frames", metavar="N", type=int, default=5,
                         help="frames the last pose is held when the marker is lost, before O is dropped (default 5)")
     parser.add_argument("--fps", metavar="RATE", type=float,
-                        help="frame rate of the output video (default: the video's own; 30 for an image folder)")
+                        help="frame rate of the output video, 0.01 to 1000 (default: the video's own; 30 for an "
+                             "image folder)")
     add_ray_arguments(parser, "frames", DEFAULT_CHUNK_FRAMES,
                       resume_help="with --ray: render only the frames not complete in DIR/frames (video.mp4 "
                                   "takes them from there)")
@@ -92,6 +93,8 @@ def run(args: argparse.Namespace) -> int:
     footage.check_marker(marker, size_m)
     footage.check_policy(args.smoothing, args.hold_frames)
     use_ray = check_ray_arguments(args)
+    out = Path(args.out)
+    footage.check_output_folder(out)  # before tracking prints its progress: a bad --out is one line
     clip = footage.open_clip(args.input, args.fps)
     frames = footage.scan_clip(clip, (scene.camera.width, scene.camera.height))
     start = time.perf_counter()
@@ -105,7 +108,6 @@ def run(args: argparse.Namespace) -> int:
     if not h264:
         print(f"video: no H.264 encoder in this PyAV ({', '.join(footage.H264_ENCODERS)}): "
               f"{footage.VIDEO_NAME} is MPEG-4 Part 2 ({encoder}) instead", file=sys.stderr)
-    out = Path(args.out)
     on_disk = frozenset()
     if args.resume:
         on_disk = frozenset(i for i in range(len(plans))

@@ -250,7 +250,7 @@ def _object(o: ObjectSpec, resolve, field: str, source: str) -> MeshInstance:
     if o.shape is not None:
         verts, faces = shape_mesh(o.shape, o.size)
     else:
-        mesh, verts, faces = read_mesh(resolve(o.mesh), f"{source}: {field}.mesh")
+        mesh, verts, faces = read_mesh(resolve(o.mesh), f"{source}: {field}.mesh", material=o.albedo == "mesh")
         uv, texture, mesh_albedo = _mesh_appearance(mesh, len(verts))
         if o.albedo == "mesh":
             if texture is None and mesh_albedo is None:
@@ -282,8 +282,9 @@ def _mesh_appearance(mesh, n_vertices: int):
         if colour is None:
             colour = getattr(material, "diffuse", None)
         if colour is not None:
-            c = np.asarray(colour, dtype=np.float64)[:3]
-            albedo = c / 255.0 if c.max() > 1.0 else c
+            c = np.asarray(colour)[:3]
+            # trimesh keeps colours as 8-bit values: 1 is 1/255 (a Kd of 0.003), not 1.0
+            albedo = c / 255.0 if np.issubdtype(c.dtype, np.integer) or c.max() > 1.0 else c.astype(np.float64)
     return uv, texture, albedo
 
 

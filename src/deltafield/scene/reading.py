@@ -18,6 +18,8 @@ from typing import Sequence
 import numpy as np
 
 from ..errors import InputError
+from .mesh_checks import check_mesh_body, check_mesh_material
+from .schema import MAX_COORDINATE
 from .shapes import box_mesh, quad_mesh
 
 
@@ -95,17 +97,21 @@ def shape_mesh(shape: str, size: Sequence[float]) -> tuple[np.ndarray, np.ndarra
     raise ValueError(f"unknown shape {shape!r}")
 
 
-def read_mesh(mesh_path: Path, where: str):
+def read_mesh(mesh_path: Path, where: str, material: bool = False):
     """``(mesh, vertices, faces)`` of a triangle mesh file: the trimesh object (for its
     material), vertices (V, 3) float64 and faces (F, 3) int64.
 
     ``process=False`` keeps the file's triangles as they are (no merging or dropping),
-    so that every renderer sees the very same faces.
+    so that every renderer sees the very same faces. A file whose body holds less
+    than its header declares is refused (:func:`check_mesh_body`); with ``material``
+    (the scene takes the mesh's own colour, ``albedo = "mesh"``) so is a material
+    colour or texture that trimesh would silently replace (:func:`check_mesh_material`).
     """
     import trimesh
 
     if not mesh_path.is_file():
         raise InputError(f"{where}: mesh file {mesh_path} not found")
+    check_mesh_body(mesh_path, where)
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -137,12 +143,16 @@ def read_mesh(mesh_path: Path, where: str):
                          f"has vertices 0 to {len(vertices) - 1}")
     if not np.all(np.isfinite(vertices)):
         raise InputError(f"{where}: {mesh_path} has NaN or Inf vertices")
+    if material:
+        check_mesh_material(mesh_path, where)
     return mesh, vertices, faces
 
 
-# float32 on the GPU: world coordinates beyond this lose every digit that
-# tells a triangle's corners apart (and overflow at 3.4e38).
-MAX_COORDINATE_M = 1e18
+# The scene file's rule for every coordinate (schema.MAX_COORDINATE, 1000 km),
+# a mesh's vertices as placed too: beyond it float32 keeps too few digits for the
+# volume, the lights' maps and the camera's depth to hold a tabletop beside it
+# (a triangle 1e9 m wide as O left a black frame).
+MAX_COORDINATE_M = MAX_COORDINATE
 
 
 def placed_mesh(name: str, vertices_obj, faces, object_to_world, where: str) -> None:
@@ -154,7 +164,7 @@ def placed_mesh(name: str, vertices_obj, faces, object_to_world, where: str) -> 
         world = v @ m[:3, :3].T + m[:3, 3]
         if not np.all(np.isfinite(world)) or np.abs(world).max(initial=0.0) > MAX_COORDINATE_M:
             raise InputError(f"{where}: mesh '{name}' reaches beyond {MAX_COORDINATE_M:g} m in the world, "
-                             "more than float32 can place")
+                             "more than the renderer's float32 can place (the scene format's limit on coordinates)")
         tri = world.astype(np.float32).astype(np.float64)[np.asarray(faces, dtype=np.int64)]
         area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     if not np.any(area > 0.0):
