@@ -34,11 +34,11 @@ def object_rect(view_proj: np.ndarray, points_world) -> np.ndarray:
 
 def soft_region_px(view, rect, tan_radius: float, map_res: int, receiver_bounds_world, clip_from_world,
                    size) -> tuple[int, int, int, int] | None:
-    """(x, y, width, height) in the target's pixels holding every receiver whose
-    soft test can read a texel of O's footprint ``rect`` (object_rect) in a
-    directional light's map, or None where that cannot be bounded (the whole
+    """(x, y, width, height) in the target's pixels holding every receiver that
+    the cone to a directional light's disc can carry to O's footprint ``rect``
+    (object_rect) in its map, or None where that cannot be bounded (the whole
     target). The receivers lie in ``receiver_bounds_world`` and before the
-    camera (``clip_from_world``); the shader's reach at window depth z is
+    camera (``clip_from_world``); the cone's reach at window depth z is
     (z - O's nearest) span tan a + 2 texels (shade.frag.glsl). The region is
     the screen box of the column of map over O's footprint, widening with
     depth by that reach, cut by the receivers' box and the camera's frustum."""
@@ -55,11 +55,13 @@ def soft_region_px(view, rect, tan_radius: float, map_res: int, receiver_bounds_
     map_size_m = view.texel_size_m * map_res
     # The cone's reach grows with the receiver's window depth z below O's
     # nearest point z_o: u within rect +- (k (z - z_o) + c). The shader tests
-    # its lookup point, up to 1.5 texels off the pixel's surface across the map
-    # and deeper by as much: two texels of depth and two of width more than the
-    # shader's two, and a pixel more on screen.
+    # its lookup point, up to 1.5 texels of width off the pixel's surface and
+    # from 3.5 texels of depth nearer the light to 1.5 deeper; the column starts
+    # 8 texels of depth above z_o, where k (z - z_o) is negative. So c: the
+    # shader's two texels of width, two more, and k times ten texels of depth;
+    # and a pixel more on screen.
     k = view.depth_span_m * tan_radius / map_size_m
-    c = k * 2.0 * view.texel_size_m / max(view.depth_span_m, 1e-30) + 4.0 / map_res
+    c = k * 10.0 * view.texel_size_m / max(view.depth_span_m, 1e-30) + 4.0 / map_res
     depth_row, depth_at = 0.5 * view_proj[2, :3], 0.5 + 0.5 * view_proj[2, 3]  # orthographic: w = 1
     # Half-spaces a . (x, y, z) <= b of world space.
     rows, limits = [], []
