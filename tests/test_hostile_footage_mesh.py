@@ -251,6 +251,8 @@ BAD_MATERIALS = {
                  "Kd must be 3 numbers in [0, 1] (r g b), got 'red green blue'"),
     "Kd out of range": ({"m.obj": COLOURED_OBJ, "m.mtl": "newmtl a\nKd -3 30 0.5\n"}, "got '-3 30 0.5'"),
     "Kd above 1": ({"m.obj": COLOURED_OBJ, "m.mtl": "newmtl a\nKd 0.5 1.5 0.5\n"}, "got '0.5 1.5 0.5'"),
+    "Ks of one value": ({"m.obj": COLOURED_OBJ, "m.mtl": "newmtl a\nKd 0.8 0.2 0.2\nKs 0.5\n"},
+                        "m.mtl:3: material 'a': Ks must be 3 numbers (r g b) for the material to be read, got '0.5'"),
     "map_Kd missing": ({"m.obj": TEXTURED_OBJ, "m.mtl": "newmtl a\nmap_Kd nothere.png\n"},
                        "m.mtl:2: material 'a': map_Kd nothere.png: not found beside the mesh"),
     "map_Kd garbage": ({"m.obj": TEXTURED_OBJ, "m.mtl": "newmtl a\nmap_Kd bad.png\n", "bad.png": GARBAGE_PNG},

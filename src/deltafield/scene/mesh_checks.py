@@ -488,7 +488,7 @@ def _mtl_problem(text: str, library: str, used: dict, resolver) -> str | None:
         key = words[0].lower()
         if key == "newmtl":
             current = materials.setdefault(" ".join(words[1:]), [])
-        elif current is not None and key in ("kd", "map_kd"):
+        elif current is not None and key in ("kd", "map_kd", "ka", "ks", "ke"):
             current.append((number, key, line))
     for name, obj_line in used.items():
         if name not in materials:
@@ -499,6 +499,12 @@ def _mtl_problem(text: str, library: str, used: dict, resolver) -> str | None:
                 values = line.split()[1:]
                 if len(values) != 3 or not all(_unit_number(_float(v)) for v in values):
                     return f"{where}: Kd must be 3 numbers in [0, 1] (r g b), got '{' '.join(values)}'"
+            elif key in ("ka", "ks", "ke"):
+                # trimesh drops every material of the file at any other count (the form "Ks 0.5" too)
+                values = line.split()[1:]
+                if len(values) != 3:
+                    return (f"{where}: {line.split()[0]} must be 3 numbers (r g b) for the material to be read, "
+                            f"got '{' '.join(values)}'")
             else:
                 texture = line[line.lower().index("map_kd") + 6:].strip()  # all of the rest, as trimesh reads it
                 if not texture:
