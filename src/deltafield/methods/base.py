@@ -45,8 +45,8 @@ from ..gpu.lightview import light_view
 from ..gpu.lpv import grid_for, scene_bounds
 from ..gpu.passes.composite import CompositePass, CompositeVariant
 from ..gpu.passes.gbuffer import GBufferPass
-from ..gpu.passes.rsm import RSMPass
-from ..gpu.passes.shade import ShadePass
+from ..gpu.passes.rsm import RSMPass, is_soft
+from ..gpu.passes.shade import ShadePass, SoftBounds, soft_shading_bounds
 from ..gpu.timing import StageTimer
 from ..scene.model import Scene
 
@@ -133,6 +133,7 @@ class Renderer:
         self.scene_lo, self.scene_hi = scene_bounds(scene)
         self.object_points_world = (np.concatenate([m.vertices_world for m in self.synthetic_inside])
                                     if self.synthetic_inside else None)
+        self._soft_bounds_kept: dict = {}  # id(view) -> (view, clip_from_world, SoftBounds)
         self.views = self._views()
         size = (scene.camera.width, scene.camera.height)
         self.rsm_rho = self.rsm_pass.make_targets(s.rsm_resolution, "rho")
@@ -313,9 +314,7 @@ class Renderer:
             self.shade_pass.run(gbuffer=gbuffer, light=light, view=view, shadow_map=self.rsm_rho.depth,
                                 shadow_map_mu=self.rsm_mu.depth, exit_depth=self.rsm_rho.exit_depth,
                                 exit_depth_mu=self.rsm_mu.exit_depth, irradiance=self.direct_pair_fbo, clear=clear,
-                                object_points_world=self.object_points_world,
-                                receiver_bounds_world=(self.scene_lo, self.scene_hi),
-                                clip_from_world=self.clip_from_world)
+                                soft_bounds=self._soft_bounds(light, view) if is_soft(light) else None)
             return
         if rho:
             self.shade_pass.run(gbuffer=gbuffer, light=light, view=view, shadow_map=self.rsm_rho.depth,
@@ -323,6 +322,17 @@ class Renderer:
         if mu:
             self.shade_pass.run(gbuffer=gbuffer, light=light, view=view, shadow_map=self.rsm_mu.depth,
                                 exit_depth=self.rsm_mu.exit_depth, irradiance=self.direct_mu_fbo, clear=clear)
+
+    def _soft_bounds(self, light, view) -> SoftBounds:
+        """Where O can change this soft light's paired shade, kept per view until
+        the camera moves (O and the lights moving make new views)."""
+        kept = self._soft_bounds_kept.get(id(view))
+        if kept is None or kept[0] is not view or kept[1] is not self.clip_from_world:
+            bounds = soft_shading_bounds(view, float(np.tan(np.radians(light.angular_radius_deg))),
+                                         self.scene.settings.rsm_resolution, self.object_points_world,
+                                         (self.scene_lo, self.scene_hi), self.clip_from_world, self.gbuffer.size)
+            kept = self._soft_bounds_kept[id(view)] = (view, self.clip_from_world, bounds)
+        return kept[2]
 
     def direct_light(self, gbuffer, rho_target=None, mu_target=None, lights=None) -> None:
         """Per light (the scene's, or ``lights``), the RSMs and the shadow-mapped
@@ -512,6 +522,7 @@ class Renderer:
         if lights is not None:
             self.scene.lights = list(lights)
             self.views = self._views()
+            self._soft_bounds_kept = {}
         if albedos:
             self.scene.real = [dataclasses.replace(m, albedo_rgb=np.asarray(albedos[i], dtype=np.float64))
                                if i in albedos else m for i, m in enumerate(self.scene.real)]

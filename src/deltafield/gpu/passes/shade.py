@@ -3,6 +3,8 @@ G-buffer pixel, summed over lights by additive blending."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .. import programs
@@ -121,6 +123,29 @@ def complement_px(region, size) -> list[tuple[int, int, int, int]]:
     return [b for b in boxes if b[2] > 0 and b[3] > 0]
 
 
+@dataclass(frozen=True)
+class SoftBounds:
+    """Where O can change a soft light's paired shade: ``object_rect`` (object_rect's
+    five numbers, for the shader) and ``region_px`` (soft_region_px's box, None: the
+    whole target)."""
+
+    object_rect: np.ndarray
+    region_px: tuple[int, int, int, int] | None
+
+
+# O anywhere: every receiver takes the soft test (exact, and slow).
+EVERYWHERE = SoftBounds(np.array([-1e30, -1e30, 1e30, 1e30, -1e30]), None)
+
+
+def soft_shading_bounds(view, tan_radius: float, map_res: int, object_points_world, receiver_bounds_world,
+                        clip_from_world, size) -> SoftBounds:
+    """The SoftBounds of a light's view: set-up work, done again when O, the
+    lights or the camera change (methods/base.py keeps them)."""
+    rect = object_rect(view.view_proj, object_points_world)
+    return SoftBounds(rect, soft_region_px(view, rect, tan_radius, map_res, receiver_bounds_world, clip_from_world,
+                                           size))
+
+
 class ShadePass(RenderPass):
     name = "shade"
     reads = {"gbuffer": "GBuffer of the receivers", "light": "the light", "view": "its LightView",
@@ -129,12 +154,10 @@ class ShadePass(RenderPass):
                               "target and mu's into the second",
              "exit_depth": "a soft light's: its RSM's exit depth (rsm.py); None for a hard light",
              "exit_depth_mu": "with shadow_map_mu, a soft light's: mu's exit depth",
-             "object_points_world": "with shadow_map_mu, (N, 3) O's vertices in world space, or None "
-                                    "without O: where O can shade nothing a soft light's rho and mu take the "
-                                    "plain test, one and the same",
-             "receiver_bounds_world": "with object_points_world, (lo, hi) holding every receiver",
-             "clip_from_world": "with object_points_world, the G-buffer's camera: the soft test is drawn only "
-                                "within the screen box of the receivers O can shade"}
+             "soft_bounds": "with shadow_map_mu, a soft light's SoftBounds (soft_shading_bounds): where O "
+                            "can shade nothing, rho and mu take the plain test, one and the same, and the soft "
+                            "test is drawn only within the screen box of the receivers O can shade; None: "
+                            "EVERYWHERE"}
     writes = {"irradiance": "framebuffer of an rgba32f target (two with shadow_map_mu), added to"}
     options = {"clear": "clear the target first (the first light)"}
 
@@ -157,8 +180,7 @@ class ShadePass(RenderPass):
         return self.ctx.framebuffer(color_attachments=[rho_tex, mu_tex])
 
     def run(self, *, gbuffer, light, view, shadow_map, irradiance, clear: bool, shadow_map_mu=None,
-            exit_depth=None, exit_depth_mu=None, object_points_world=None, receiver_bounds_world=None,
-            clip_from_world=None) -> None:
+            exit_depth=None, exit_depth_mu=None, soft_bounds: SoftBounds | None = None) -> None:
         import moderngl
 
         soft = is_soft(light)
@@ -176,10 +198,8 @@ class ShadePass(RenderPass):
             # bounded on screen); elsewhere rho's and mu's visibility are one and
             # the plain test, which the hard variant draws to the bit as the soft
             # one would there.
-            tan_radius = float(np.tan(np.radians(light.angular_radius_deg)))
-            rect = object_rect(view.view_proj, object_points_world)
-            region = soft_region_px(view, rect, tan_radius, shadow_map.size[0], receiver_bounds_world,
-                                    clip_from_world, gbuffer.size)
+            bounds = soft_bounds or EVERYWHERE
+            rect, region = bounds.object_rect, bounds.region_px
             if region is None or region[2] > 0 and region[3] > 0:
                 self._draw((True, True), gbuffer, light, view, shadow_map, shadow_map_mu, exit_depth,
                            exit_depth_mu, rect, [region] if region is not None else [None])
