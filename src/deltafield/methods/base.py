@@ -156,12 +156,16 @@ class Renderer:
         self.photo_remap = cam.undistort_remap(scene.camera)
         self.remap = ctx.texture(size, 2, self.photo_remap.tobytes(), dtype="f4")
         self.remap.label = "remap"
-        self.z_near, self.z_far = cam.depth_range(scene.camera, self.scene_lo, self.scene_hi,
-                                                  (self.grid.origin_world, self.grid.max_world))
-        self.clip_from_world = cam.clip_from_world(scene.camera, self.z_near, self.z_far)
+        self._set_camera_projection(scene.camera)
         self.set_up_method()
         self.static_ms = self._rebuild_static()
         check_gl_error(ctx, f"{self.method} set-up")
+
+    def _set_camera_projection(self, camera) -> None:
+        """The camera's depth range (the scene's, never cutting the volume about O) and view-projection."""
+        self.z_near, self.z_far = cam.depth_range(camera, self.scene_lo, self.scene_hi,
+                                                  (self.grid.origin_world, self.grid.max_world))
+        self.clip_from_world = cam.clip_from_world(camera, self.z_near, self.z_far)
 
     def _views(self, lights=None) -> list:
         """The LightViews of the scene's lights (or of ``lights``)."""
@@ -470,9 +474,7 @@ class Renderer:
         if not (np.array_equal(old.K, camera.K) and np.array_equal(old.distortion, camera.distortion)):
             self.photo_remap = cam.undistort_remap(camera)
             self.remap.write(self.photo_remap.tobytes())
-        self.z_near, self.z_far = cam.depth_range(camera, self.scene_lo, self.scene_hi,
-                                                  (self.grid.origin_world, self.grid.max_world))
-        self.clip_from_world = cam.clip_from_world(camera, self.z_near, self.z_far)
+        self._set_camera_projection(camera)
         self._set_background(self.render_real_scene() if background_rgb is None else background_rgb)
 
     def set_lights(self, lights, environment=None) -> None:
