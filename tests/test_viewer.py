@@ -522,3 +522,107 @@ def test_the_panels_switch(served):
         where = np.abs(wanted - unwanted).max(axis=-1) > 0.1  # O's pixels: the panels differ there
         assert where.sum() > 30
         assert np.abs(seen - wanted)[where].mean() < 0.05 < 0.1 < np.abs(seen - unwanted)[where].mean(), panel
+
+
+def _websocket_outcome(port: int, host: str = "127.0.0.1", origin: str | None = None) -> tuple[str, int | None]:
+    """("refused", HTTP status) when the viewer refuses the handshake of a
+    websocket with this Host and Origin, ("closed", code) when it closes one,
+    else ("open", None)."""
+    import asyncio
+    import socket
+
+    import viser
+    import websockets
+
+    async def attempt():
+        sock = socket.create_connection(("127.0.0.1", port))  # the name resolves here, as a rebound one would
+        async with websockets.connect(f"ws://{host}:{port}/", sock=sock, origin=origin, max_size=None,
+                                      subprotocols=[f"viser-v{viser.__version__}"], open_timeout=20) as ws:
+            deadline = time.monotonic() + 3.0
+            while time.monotonic() < deadline:
+                await asyncio.wait_for(ws.recv(), timeout=deadline - time.monotonic() + 0.1)
+        return "open", None
+
+    from concurrent.futures import ThreadPoolExecutor
+
+    try:
+        with ThreadPoolExecutor(1) as pool:  # playwright's loop holds this thread
+            return pool.submit(asyncio.run, attempt()).result()
+    except websockets.InvalidStatus as exc:
+        return "refused", exc.response.status_code
+    except websockets.ConnectionClosed as exc:
+        return "closed", exc.rcvd.code if exc.rcvd is not None else None
+    except TimeoutError:
+        return "open", None
+
+
+def test_another_sites_page_cannot_drive_the_viewer(served):
+    """Any page in the user's browser may open a websocket to 127.0.0.1: only the
+    viewer's own page (its Origin, a loopback Host) gets one; the page's files
+    likewise."""
+    server, _, _ = served
+    port = server.port
+    assert _websocket_outcome(port, origin="http://evil.example") == ("refused", 403)
+    assert _websocket_outcome(port, origin="null") == ("refused", 403)
+    # DNS rebinding: evil.example resolved to 127.0.0.1, the page is then same-origin with its Host
+    assert _websocket_outcome(port, host="evil.example", origin=f"http://evil.example:{port}") == ("refused", 403)
+    assert _websocket_outcome(port, origin=f"http://127.0.0.1:{port}") == ("open", None)
+    assert _websocket_outcome(port, host="localhost", origin=f"http://localhost:{port}") == ("open", None)
+    assert _websocket_outcome(port) == ("open", None)  # no browser: no Origin
+    import urllib.error
+    import urllib.request
+
+    request = urllib.request.Request(f"http://127.0.0.1:{port}/", headers={"Host": f"evil.example:{port}"})
+    with pytest.raises(urllib.error.HTTPError) as refused:
+        urllib.request.urlopen(request, timeout=10)
+    assert refused.value.code == 403
+    assert urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10).status == 200
+
+
+@pytest.mark.parametrize("canvas", [(100_000, 1), (1, 100_000), (0, 700), (2_147_483_647, 1)])
+def test_a_canvas_of_any_shape_frames_a_bounded_image(canvas):
+    from deltafield.scene.model import Camera
+    from deltafield.viewer.framing import MAX_ASPECT, framing
+
+    camera = Camera(width=160, height=120, K=np.array([[150.0, 0, 79.5], [0, 150.0, 59.5], [0, 0, 1]]),
+                    distortion=np.zeros(5), world_to_camera=np.eye(4))
+    f = framing(camera, 160, 120, *canvas)
+    assert f.width * f.height <= MAX_ASPECT * 160 * 160 and f.width >= 160 and f.height >= 120
+
+
+def test_a_drag_whose_end_never_comes_is_let_go(served):
+    server, _, _ = served
+
+    class Client:
+        client_id = 12345
+
+    server._held[(Client.client_id, 0)] = time.monotonic()
+    assert server._holding()
+    server._held[(Client.client_id, 0)] = time.monotonic() - 10.0  # silent since
+    assert not server._holding()
+    server._held[(Client.client_id, 0)] = time.monotonic()
+    server._disconnected(Client())  # its page closed mid-drag
+    assert not server._holding()
+
+
+def test_settings_this_gl_cannot_hold_leave_the_scene_as_it_was(core, monkeypatch):
+    """A setting the schema takes but the renderer refuses at set-up (its memory or
+    the GL's limits) is not kept: neither the next frame nor a saved scene has it."""
+    import deltafield.viewer.core as viewer_core
+
+    assert core.render() is not None
+    before = core.document.settings
+    real_open = viewer_core.open_renderer
+
+    def refusing(scene, ctx=None):
+        if scene.settings.lpv_resolution == 24:
+            raise InputError("settings.lpv_resolution: SH storage buffers need more than this GL offers")
+        return real_open(scene, ctx)
+
+    monkeypatch.setattr(viewer_core, "open_renderer", refusing)
+    assert core.set_settings(lpv_resolution=24)
+    with pytest.raises(InputError, match="lpv_resolution"):
+        core.render()
+    assert core.document.settings == before
+    assert core.render() is not None  # the last scene that rendered, again
+    assert "lpv_resolution = 24" not in core.document.to_toml(core.out_dir)

@@ -121,6 +121,7 @@ class ViewerCore:
         self._full, self._preview = _Slot(False), _Slot(True)
         self._preview_base: tuple | None = None  # (camera, background) of the preview
         self.shown: Frame | None = None  # the last frame rendered, preview or full
+        self._rendered_settings = None  # the document's settings the full renderer last opened with
 
     # -- changes (any thread) -------------------------------------------------------
     def _changed(self, accepted: bool) -> bool:
@@ -208,7 +209,19 @@ class ViewerCore:
             versions["environment"] != old["environment"]
         if fresh:
             slot.release()
-            slot.renderer = open_renderer(scene, self.ctx)
+            try:
+                slot.renderer = open_renderer(scene, self.ctx)
+            except InputError:
+                # Settings the schema takes but this GL cannot hold (docs/performance.md,
+                # "Limits"): the scene goes back to the last that rendered, so that
+                # neither a saved scene nor the next change keeps them.
+                with self.lock:
+                    if self._rendered_settings is not None and self.document.settings != self._rendered_settings:
+                        self.document.settings = self._rendered_settings
+                        self.document.versions["settings"] += 1
+                raise
+            if not slot.preview:
+                self._rendered_settings = scene.settings
         else:
             if versions["lights"] != old["lights"]:
                 slot.renderer.set_lights(scene.lights)
@@ -262,9 +275,9 @@ class ViewerCore:
         target = self._target(name, ".toml")
         if target.resolve() == self.document.path:
             raise InputError(f"{target}: is the scene the viewer opened; save under another name")
-        with self.lock:
+        with self.lock:  # the write too: two clicks on one name replace each other's temporary file
             text = self.document.to_toml(self.out_dir)
-        write_files_atomically(self.out_dir, {target.name: text.encode("utf-8")})
+            write_files_atomically(self.out_dir, {target.name: text.encode("utf-8")})
         return target
 
     def screenshot(self, name: str) -> Path:

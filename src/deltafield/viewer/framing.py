@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 PAD_RGB = (40, 40, 40)
+MAX_ASPECT = 16.0
 
 
 @dataclass(frozen=True)
@@ -36,7 +37,9 @@ def framing(camera, image_width: int, image_height: int, canvas_width: int, canv
     sx, sy = image_width / camera.width, image_height / camera.height
     fx, fy = camera.fx * sx, camera.fy * sy
     cx, cy = (camera.cx + 0.5) * sx, (camera.cy + 0.5) * sy  # from the image's corner, pixel edges
-    aspect = max(canvas_width, 1) / max(canvas_height, 1)
+    # A browser's canvas, as its message says; an aspect past 16:1 either way is no
+    # window (a padded image 100000 pixels wide took gigabytes), so it is held there.
+    aspect = min(max(max(canvas_width, 1) / max(canvas_height, 1), 1.0 / MAX_ASPECT), MAX_ASPECT)
     # Half extents about the principal point, as tangents of the view angle.
     tan_x = max(cx, image_width - cx) / fx
     tan_y = max(max(cy, image_height - cy) / fy, tan_x / aspect)

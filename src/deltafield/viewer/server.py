@@ -40,6 +40,12 @@ SETTLE_S = 0.3
 JPEG_QUALITY = 90
 # Settings the page offers, each shown while the method reads it.
 SETTINGS_SHOWN = ("lpv_resolution", "propagation_steps", "rsm_resolution", "dvct_cones", "dir_vpls")
+# A gizmo held, but silent this long, counts as let go (a drag whose end never came).
+HOLD_TIMEOUT_S = 2.0
+# Names a page on this machine reaches a loopback-bound viewer by.
+LOOPBACK_NAMES = ("127.0.0.1", "localhost", "::1")
+# websockets' serve is patched while a viser server starts (one at a time).
+_SERVE_PATCH = threading.Lock()
 
 
 def check_port(host: str, port: int) -> None:
@@ -87,7 +93,8 @@ class ViewerServer:
         self._cond = threading.Condition()
         self._jobs: list = []
         self._stopping = False
-        self._held = 0  # gizmos being dragged
+        self._held: dict[tuple[int, int], float] = {}  # (client, gizmo) being dragged -> its last message
+        self._requests_checked = False  # _checked_requests saw a request
         self._let_go_s = 0.0  # time.monotonic() when a gizmo was last let go
         self._woken = False  # a change or a job came since the render thread last looked
         self._ready = threading.Event()
@@ -108,8 +115,19 @@ class ViewerServer:
             raise self._failure
         import viser
 
-        with _quiet():
-            self.viser = viser.ViserServer(host=self.host, port=self.port, label="deltafield", verbose=False)
+        import websockets.asyncio.server as ws_server
+
+        with _quiet(), _SERVE_PATCH:
+            original = ws_server.serve
+            ws_server.serve = self._checked_requests(original)
+            try:
+                self.viser = viser.ViserServer(host=self.host, port=self.port, label="deltafield", verbose=False)
+            finally:
+                ws_server.serve = original
+        if not self._requests_checked and not self._probe_checks():
+            self.stop()
+            raise InputError("deltafield view: this viser serves requests the viewer cannot check (their Origin "
+                             "and Host); install the viser of pyproject.toml")
         if self.port and self.viser.get_port() != self.port:  # taken between the check and the bind
             self.stop()
             raise InputError(f"--port {self.port}: {self.host}:{self.port} is in use; pick another with --port")
@@ -118,8 +136,20 @@ class ViewerServer:
         self.viser.scene.world_axes.visible = False
         self._build_gui()
         self.viser.on_client_connect(self._connected)
+        self.viser.on_client_disconnect(self._disconnected)
         self._serving = True
         self.run_on_render_thread(lambda: self._publish(self.core.shown))
+
+    def _probe_checks(self) -> bool:
+        """One request of our own, to see that _checked_requests is in viser's path."""
+        import urllib.request
+
+        bound = self.host.strip("[]")
+        name = "127.0.0.1" if bound in ("0.0.0.0", "") else "::1" if bound == "::" else bound
+        name = f"[{name}]" if ":" in name else name
+        with contextlib.suppress(OSError):
+            urllib.request.urlopen(f"http://{name}:{self.viser.get_port()}/", timeout=10).read(1)
+        return self._requests_checked
 
     @property
     def url(self) -> str:
@@ -183,13 +213,22 @@ class ViewerServer:
         since_change = time.monotonic() - self.core.last_change_s
         # A control changed within SETTLE_S (sliders send no release), unless that was a
         # gizmo that has since been let go.
-        interacting = self._held > 0 or (since_change < SETTLE_S and self._let_go_s < self.core.last_change_s)
+        held = self._holding()
+        interacting = held or (since_change < SETTLE_S and self._let_go_s < self.core.last_change_s)
         frame = self.core.render(preview=interacting and self.core.wants_preview())
         if frame is not None:
             self._publish(frame)
-        if self._held > 0:
+        if held:
             return SETTLE_S
         return SETTLE_S - since_change + 0.01 if interacting else None
+
+    def _holding(self) -> bool:
+        """A gizmo is being dragged: its start came, its end has not, and it spoke lately."""
+        now = time.monotonic()
+        for key, last in list(self._held.items()):
+            if now - last > HOLD_TIMEOUT_S:
+                self._held.pop(key, None)
+        return bool(self._held)
 
     def _publish(self, frame) -> None:
         if frame is None or not self._serving:
@@ -221,6 +260,50 @@ class ViewerServer:
         client.camera.on_update(self._camera_message)
         self._send_image(client)
 
+    def _disconnected(self, client) -> None:
+        for key in [k for k in self._held if k[0] == client.client_id]:
+            self._held.pop(key, None)
+        self._client_fov.pop(client.client_id, None)
+        self._wake()
+
+    def _foreign(self, headers) -> str | None:
+        """Why a request with these headers is not from the viewer's own page, or
+        None. The Host it asked for must be a name of this server (a loopback
+        name when bound to loopback: a DNS-rebound name is not), and a browser's
+        Origin must be that same host and port."""
+        hosts, origins = headers.get_all("Host"), headers.get_all("Origin")
+        if len(hosts) != 1 or len(origins) > 1:
+            return f"{len(hosts)} Host and {len(origins)} Origin headers"
+        host = hosts[0]
+        bound = self.host.strip("[]")
+        wildcard = bound in ("0.0.0.0", "::", "")
+        if not wildcard and _host_name(host) not in {bound, *(LOOPBACK_NAMES if _is_loopback(bound) else ())}:
+            return f"Host {host!r} is not this viewer's ({self.host})"
+        origin = origins[0] if origins else None
+        if origin is not None and origin.rstrip("/") not in (f"http://{host}", f"https://{host}"):
+            return f"Origin {origin!r} is not the viewer's own page (http://{host})"
+        return None
+
+    def _checked_requests(self, serve):
+        """websockets' ``serve`` with every request (the page's files and the
+        websocket) first checked by :meth:`_foreign`: another site's page in the
+        user's browser would otherwise drive the viewer and write files."""
+        import http
+
+        def checked_serve(*args, process_request=None, **kwargs):
+            def process(connection, request):
+                self._requests_checked = True
+                try:
+                    why = self._foreign(request.headers)
+                except Exception as exc:  # refused, whatever the headers held
+                    why = f"its headers could not be checked ({type(exc).__name__})"
+                if why is not None:
+                    print(f"deltafield view: refused a request: {why}", file=sys.stderr)
+                    return connection.respond(http.HTTPStatus.FORBIDDEN, "deltafield view: only its own page\n")
+                return process_request(connection, request) if process_request is not None else None
+            return serve(*args, process_request=process, **kwargs)
+        return checked_serve
+
     def _lock_camera(self, cam) -> None:
         position, look_at, up = camera_pose(self.core.document.loaded.camera)
         cam.position = position
@@ -231,8 +314,14 @@ class ViewerServer:
         """The browser moved its camera (orbit, zoom) or its canvas changed size:
         put the photo's camera back; re-frame the image for the canvas."""
         position, look_at, _ = camera_pose(self.core.document.loaded.camera)
-        if not (np.allclose(cam.position, position, atol=1e-6) and np.allclose(cam.look_at, look_at, atol=1e-6)):
-            self._lock_camera(cam)
+        try:
+            moved = not (np.allclose(cam.position, position, atol=1e-6)
+                         and np.allclose(cam.look_at, look_at, atol=1e-6))
+        except (TypeError, ValueError):  # not three numbers each
+            moved = True
+        if moved:
+            with contextlib.suppress(ValueError, TypeError):  # viser refuses NaN in the message it sends back
+                self._lock_camera(cam)
         if self._image is not None:
             image, camera = self._image
             f = framing(camera, image.shape[1], image.shape[0], cam.image_width, cam.image_height)
@@ -316,25 +405,56 @@ class ViewerServer:
                 self._wire_object(i, gizmo, scale)
 
     def _wire_object(self, index: int, gizmo, scale) -> None:
+        doc = self.core.document
+
         def placement() -> Placement:
-            x, _, z = (float(c) for c in gizmo.position)
-            return Placement(x, z, yaw_deg(gizmo.wxyz), float(scale.value))
+            try:
+                x, _, z = (float(c) for c in gizmo.position)
+                return Placement(x, z, yaw_deg(gizmo.wxyz), float(scale.value))
+            except (TypeError, ValueError):
+                raise InputError(f"synthetic[{index}]: the gizmo's position must be 3 numbers and its rotation "
+                                 f"4, got {gizmo.position!r}, {gizmo.wxyz!r}") from None
+
+        def put_back() -> None:
+            """The controls as the last accepted placement: a refused value stays in neither."""
+            with self.core.lock:
+                accepted = doc.placements[index]
+                pivot = doc.pivots[index]
+            x, z, yaw, factor = (pivot[0], pivot[2], 0.0, 1.0) if accepted is None else \
+                (accepted.x_m, accepted.z_m, accepted.yaw_deg, accepted.scale)
+            half = math.radians(yaw) / 2.0
+            # viser compares with the value held first, which a malformed message may have left unreadable
+            with contextlib.suppress(ValueError, TypeError):
+                gizmo.position = (float(x), float(pivot[1]), float(z))
+            with contextlib.suppress(ValueError, TypeError):
+                gizmo.wxyz = (math.cos(half), 0.0, math.sin(half), 0.0)
+            scale.value = float(factor)
+
+        def move() -> bool:
+            try:
+                return self.core.move_object(index, placement())
+            except InputError:
+                put_back()
+                raise
 
         async def moved(event) -> None:
             # async: run in order on viser's event loop, so that "end" comes last.
-            if event.phase == "start":
-                self._held += 1
+            key = (event.client.client_id if event.client is not None else -1, index)
+            if event.phase != "end":
+                if event.phase == "start" or key in self._held:
+                    self._held[key] = time.monotonic()
             try:
-                if self.core.move_object(index, placement()):
+                if move():
                     self._say("")
             except InputError as exc:
                 self._say(f"Rejected: {_code(str(exc))}")
-            if event.phase == "end":
-                self._held = max(0, self._held - 1)
-                self._let_go_s = time.monotonic()
-                self._wake()
+            finally:
+                if event.phase == "end":
+                    self._held.pop(key, None)
+                    self._let_go_s = time.monotonic()
+                    self._wake()
         gizmo.on_update(moved)
-        scale.on_update(self._guarded(lambda: self.core.move_object(index, placement())))
+        scale.on_update(self._guarded(move))
 
     def _add_light_controls(self, index: int, spec: dict, prefix: str) -> None:
         gui, core = self.viser.gui, self.core
@@ -398,3 +518,21 @@ def _as_number(value):
     if isinstance(value, str) and value.lstrip("-").isdigit():
         return int(value)
     return value
+
+
+def _host_name(host: str) -> str:
+    """The name in a Host header (``[::1]:8080`` -> ``::1``, ``a:80`` -> ``a``)."""
+    if host.startswith("["):
+        return host[1:].split("]", 1)[0]
+    return host.rsplit(":", 1)[0] if host.count(":") == 1 else host
+
+
+def _is_loopback(name: str) -> bool:
+    import ipaddress
+
+    if name == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(name).is_loopback
+    except ValueError:
+        return False
