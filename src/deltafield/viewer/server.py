@@ -160,6 +160,10 @@ class ViewerServer:
         if self.viser is not None:
             with _quiet():
                 self.viser.stop()
+                # its goodbye comes from its own thread: waited for here, so that it is silenced too
+                thread = getattr(getattr(self.viser, "_websock_server", None), "_server_thread", None)
+                if thread is not None and thread is not threading.current_thread():
+                    thread.join(timeout=10)
         with self._cond:
             self._stopping = True
             self._cond.notify_all()
