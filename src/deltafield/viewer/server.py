@@ -114,7 +114,6 @@ class ViewerServer:
         if self._failure is not None:
             raise self._failure
         import viser
-
         import websockets.asyncio.server as ws_server
 
         with _quiet(), _SERVE_PATCH:
@@ -124,13 +123,13 @@ class ViewerServer:
                 self.viser = viser.ViserServer(host=self.host, port=self.port, label="deltafield", verbose=False)
             finally:
                 ws_server.serve = original
-        if not self._requests_checked and not self._probe_checks():
-            self.stop()
-            raise InputError("deltafield view: this viser serves requests the viewer cannot check (their Origin "
-                             "and Host); install the viser of pyproject.toml")
         if self.port and self.viser.get_port() != self.port:  # taken between the check and the bind
             self.stop()
             raise InputError(f"--port {self.port}: {self.host}:{self.port} is in use; pick another with --port")
+        if not self._requests_checked and not self._probe_checks():
+            self.stop()
+            raise InputError("this viser serves requests the viewer cannot check (their Origin and Host); "
+                             "install the viser pyproject.toml names")
         self.port = self.viser.get_port()
         self.viser.scene.set_up_direction("+y")
         self.viser.scene.world_axes.visible = False
