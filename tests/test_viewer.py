@@ -626,3 +626,20 @@ def test_settings_this_gl_cannot_hold_leave_the_scene_as_it_was(core, monkeypatc
     assert core.document.settings == before
     assert core.render() is not None  # the last scene that rendered, again
     assert "lpv_resolution = 24" not in core.document.to_toml(core.out_dir)
+
+
+def test_messages_viser_cannot_read_give_a_line_a_second_not_tracebacks(served, capsys):
+    """A page sending a word for a number, or frames that are no message: viser's
+    failure is one line, at most one a second (2000 such messages were 2000 tracebacks)."""
+    server, _, _ = served
+    capsys.readouterr()
+    server._page_error_said_s, server._page_errors = -1e9, 0
+    for i in range(50):
+        server._page_error(None, {"exception": ValueError(f"could not convert string to float: 'east{i}'")})
+    assert capsys.readouterr().err.splitlines() == [
+        "deltafield view: ignored a message viser could not handle: ValueError: could not convert string to "
+        "float: 'east0'"]
+    server._page_error_said_s -= 2.0  # a second later
+    server._page_error(None, {"exception": TypeError("no")})
+    assert capsys.readouterr().err.splitlines() == [
+        "deltafield view: ignored a message viser could not handle: TypeError: no (and 49 more since the last line)"]

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import logging
 import math
 import socket
 import sys
@@ -95,6 +96,7 @@ class ViewerServer:
         self._stopping = False
         self._held: dict[tuple[int, int], float] = {}  # (client, gizmo) being dragged -> its last message
         self._requests_checked = False  # _checked_requests saw a request
+        self._page_errors, self._page_error_said_s = 0, -1e9  # _page_error's count and last line
         self._let_go_s = 0.0  # time.monotonic() when a gizmo was last let go
         self._woken = False  # a change or a job came since the render thread last looked
         self._ready = threading.Event()
@@ -126,6 +128,10 @@ class ViewerServer:
         if self.port and self.viser.get_port() != self.port:  # taken between the check and the bind
             self.stop()
             raise InputError(f"--port {self.port}: {self.host}:{self.port} is in use; pick another with --port")
+        loop = getattr(getattr(self.viser, "_websock_server", None), "_background_event_loop", None)
+        if loop is not None:
+            loop.call_soon_threadsafe(loop.set_exception_handler, self._page_error)
+        logging.getLogger("websockets.server").addFilter(self._log_filter)
         if not self._requests_checked and not self._probe_checks():
             self.stop()
             raise InputError("this viser serves requests the viewer cannot check (their Origin and Host); "
@@ -138,6 +144,29 @@ class ViewerServer:
         self.viser.on_client_disconnect(self._disconnected)
         self._serving = True
         self.run_on_render_thread(lambda: self._publish(self.core.shown))
+
+    def _log_filter(self, record) -> bool:
+        """websockets' log of a connection whose frames viser could not read (garbage,
+        not msgpack): _page_error's line instead of the traceback."""
+        if record.exc_info and record.exc_info[1] is not None:
+            self._page_error(None, {"exception": record.exc_info[1]})
+            return False
+        return True
+
+    def _page_error(self, loop, context) -> None:
+        """viser's handling of a message it cannot read (a page sending a word for a
+        number, a frame that is no message) failed: one line, at most one a second,
+        not a traceback for each."""
+        now = time.monotonic()
+        self._page_errors += 1
+        if now - self._page_error_said_s < 1.0:
+            return
+        exc = context.get("exception")
+        what = f"{type(exc).__name__}: {exc}" if exc is not None else context.get("message", "?")
+        more = f" (and {self._page_errors - 1} more since the last line)" if self._page_errors > 1 else ""
+        print(f"deltafield view: ignored a message viser could not handle: {' '.join(what.split())[:200]}{more}",
+              file=sys.stderr)
+        self._page_error_said_s, self._page_errors = now, 0
 
     def _probe_checks(self) -> bool:
         """One request of our own, to see that _checked_requests is in viser's path."""
@@ -156,6 +185,7 @@ class ViewerServer:
         return f"http://{host}:{self.port}/"
 
     def stop(self) -> None:
+        logging.getLogger("websockets.server").removeFilter(self._log_filter)
         if self.viser is not None:
             with _quiet():
                 self.viser.stop()
