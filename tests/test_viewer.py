@@ -577,6 +577,9 @@ def test_another_sites_page_cannot_drive_the_viewer(served):
         urllib.request.urlopen(request, timeout=10)
     assert refused.value.code == 403
     assert urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10).status == 200
+    with pytest.raises(urllib.error.HTTPError) as missing:  # a name longer than any file's
+        urllib.request.urlopen(f"http://127.0.0.1:{port}/{'a' * 300}", timeout=10)
+    assert missing.value.code == 404
 
 
 @pytest.mark.parametrize("canvas", [(100_000, 1), (1, 100_000), (0, 700), (2_147_483_647, 1)])

@@ -333,7 +333,12 @@ class ViewerServer:
                 if why is not None:
                     print(f"deltafield view: refused a request: {why}", file=sys.stderr)
                     return connection.respond(http.HTTPStatus.FORBIDDEN, "deltafield view: only its own page\n")
-                return process_request(connection, request) if process_request is not None else None
+                if process_request is None:
+                    return None
+                try:
+                    return process_request(connection, request)
+                except OSError:  # a path the file system cannot hold (a name over 255 bytes): no such file
+                    return connection.respond(http.HTTPStatus.NOT_FOUND, "not found\n")
             return serve(*args, process_request=process, **kwargs)
         return checked_serve
 
