@@ -173,16 +173,14 @@ class ViewerServer:
         import urllib.request
 
         bound = self.host.strip("[]")
-        name = "127.0.0.1" if bound in ("0.0.0.0", "") else "::1" if bound == "::" else bound
-        name = f"[{name}]" if ":" in name else name
+        name = ("::1" if ":" in bound else "127.0.0.1") if _is_wildcard(bound) else bound
         with contextlib.suppress(OSError):
-            urllib.request.urlopen(f"http://{name}:{self.viser.get_port()}/", timeout=10).read(1)
+            urllib.request.urlopen(f"http://{_url_host(name)}:{self.viser.get_port()}/", timeout=10).read(1)
         return self._requests_checked
 
     @property
     def url(self) -> str:
-        host = f"[{self.host}]" if ":" in self.host else self.host
-        return f"http://{host}:{self.port}/"
+        return f"http://{_url_host(self.host)}:{self.port}/"
 
     def stop(self) -> None:
         logging.getLogger("websockets.server").removeFilter(self._log_filter)
@@ -309,8 +307,7 @@ class ViewerServer:
             return f"{len(hosts)} Host and {len(origins)} Origin headers"
         host = hosts[0]
         bound = self.host.strip("[]")
-        wildcard = bound in ("0.0.0.0", "::", "")
-        if not wildcard and _host_name(host) not in {bound, *(LOOPBACK_NAMES if _is_loopback(bound) else ())}:
+        if not _is_wildcard(bound) and _host_name(host) not in {bound, *(LOOPBACK_NAMES if _is_loopback(bound) else ())}:
             return f"Host {host!r} is not this viewer's ({self.host})"
         origin = origins[0] if origins else None
         if origin is not None and origin.rstrip("/") not in (f"http://{host}", f"https://{host}"):
@@ -563,6 +560,17 @@ def _host_name(host: str) -> str:
     if host.startswith("["):
         return host[1:].split("]", 1)[0]
     return host.rsplit(":", 1)[0] if host.count(":") == 1 else host
+
+
+def _is_wildcard(name: str) -> bool:
+    """An address that listens on every interface (the viewer then takes any Host)."""
+    return name in ("0.0.0.0", "::", "")
+
+
+def _url_host(name: str) -> str:
+    """A host as a URL writes it (an IPv6 address in brackets)."""
+    name = name.strip("[]")
+    return f"[{name}]" if ":" in name else name
 
 
 def _is_loopback(name: str) -> bool:

@@ -18,6 +18,11 @@ NORMAL_OFFSET_SLOPE_TEXELS = 1.0
 DEPTH_BIAS_TEXELS = 2.0
 
 
+# object_rect's answers without a footprint: no O in the map, and O anywhere.
+NO_OBJECT_RECT = np.array([1e30, 1e30, -1e30, -1e30, 1e30])
+ANYWHERE_RECT = np.array([-1e30, -1e30, 1e30, 1e30, -1e30])
+
+
 def object_rect(view_proj: np.ndarray, points_world) -> np.ndarray:
     """(x min, y min, x max, y max, z min) in the map's window coordinates
     bounding ``points_world`` (N, 3), O's vertices, seen through
@@ -25,11 +30,11 @@ def object_rect(view_proj: np.ndarray, points_world) -> np.ndarray:
     everything where a point lies behind a spot's eye (its projection would
     fold)."""
     if points_world is None or len(points_world) == 0:
-        return np.array([1e30, 1e30, -1e30, -1e30, 1e30])
+        return NO_OBJECT_RECT
     view_proj = np.asarray(view_proj, dtype=np.float64)
     clip = np.asarray(points_world, dtype=np.float64) @ view_proj[:, :3].T + view_proj[:, 3]
     if np.any(clip[:, 3] <= 1e-9):
-        return np.array([-1e30, -1e30, 1e30, 1e30, -1e30])
+        return ANYWHERE_RECT
     window = clip[:, :3] / clip[:, 3:] * 0.5 + 0.5
     return np.concatenate([window[:, :2].min(axis=0), window[:, :2].max(axis=0), window[:, 2:].min(axis=0)])
 
@@ -62,8 +67,9 @@ def soft_region_px(view, rect, tan_radius: float, map_res: int, receiver_bounds_
     # 8 texels of depth above z_o, where k (z - z_o) is negative. So c: the
     # shader's two texels of width, two more, and k times ten texels of depth;
     # and a pixel more on screen.
+    texel_depth = view.texel_size_m / max(view.depth_span_m, 1e-30)  # a texel's width in window depth
     k = view.depth_span_m * tan_radius / map_size_m
-    c = k * 10.0 * view.texel_size_m / max(view.depth_span_m, 1e-30) + 4.0 / map_res
+    c = k * 10.0 * texel_depth + 4.0 / map_res
     depth_row, depth_at = 0.5 * view_proj[2, :3], 0.5 + 0.5 * view_proj[2, 3]  # orthographic: w = 1
     # Half-spaces a . (x, y, z) <= b of world space.
     rows, limits = [], []
@@ -76,7 +82,7 @@ def soft_region_px(view, rect, tan_radius: float, map_res: int, receiver_bounds_
     # Receivers nearer the light than O's nearest point: no ray from them to the
     # disc reaches O (the shader's own test, with its margin and two texels' more).
     rows.append(-depth_row)
-    limits.append(-(rect[4] - 8.0 * view.texel_size_m / max(view.depth_span_m, 1e-30)) + depth_at)
+    limits.append(-(rect[4] - 8.0 * texel_depth) + depth_at)
     for axis in range(3):  # the receivers' box
         e = np.eye(3)[axis]
         rows += [e, -e]
@@ -134,7 +140,7 @@ class SoftBounds:
 
 
 # O anywhere: every receiver takes the soft test (exact, and slow).
-EVERYWHERE = SoftBounds(np.array([-1e30, -1e30, 1e30, 1e30, -1e30]), None)
+EVERYWHERE = SoftBounds(ANYWHERE_RECT, None)
 
 
 def soft_shading_bounds(view, tan_radius: float, map_res: int, object_points_world, receiver_bounds_world,
