@@ -34,20 +34,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InputError
-from ..gpu.lpv import SHVolumes
-from ..gpu.occlusion import fill_enclosed, object_opacity
-from ..gpu.passes.cone_gather import ConeGatherPass
-from ..gpu.passes.cone_pack import DELTA_PACKS, REAL_PACKS, ConePackPass, make_packs
-from ..gpu.passes.publish import PublishPass
-from ..gpu.passes.surfel_light import SurfelLightPass, sample_surfels
-from ..oracle.cones import OBJECT_CELL_OPTICAL_DEPTH, coverage, extinction
-from ..scene.environment import cone_half_angle_rad
-from . import photo_radiance
-from .base import read_rgb
-from .dr import DRRenderer
-from .injection import RSMInjection
-from .registry import register
+from ...errors import InputError
+from ...gpu.lpv import SHVolumes
+from ...gpu.occlusion import fill_enclosed, object_opacity
+from ...gpu.passes.cone_gather import ConeGatherPass
+from ...gpu.passes.cone_pack import DELTA_PACKS, REAL_PACKS, ConePackPass, make_packs
+from ...gpu.passes.publish import PublishPass
+from ...gpu.passes.surfel_light import SurfelLightPass, sample_surfels
+from ...oracle.cones import OBJECT_CELL_OPTICAL_DEPTH, coverage, extinction
+from ...scene.environment import cone_half_angle_rad
+from .. import photo_radiance
+from ..base import read_rgb
+from ..dr.renderer import DRRenderer
+from ..injection import RSMInjection
+from ..registry import register
 
 
 @dataclass

@@ -79,15 +79,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
-from ..gpu.occlusion import fill_enclosed, object_opacity
-from ..gpu.passes.dir_gather import VPL_FLOATS, DIRGatherPass
-from ..oracle.cones import coverage
-from ..oracle.cones import sample as sample_volume
-from ..scene.model import DirectionalLight
-from .base import STAGES, read_rgb
-from .dr import DRRenderer
-from .registry import register
+from ...errors import InputError
+from ...gpu.occlusion import fill_enclosed, object_opacity
+from ...gpu.passes.dir_gather import VPL_FLOATS, DIRGatherPass
+from ...oracle.cones import coverage
+from ...oracle.cones import sample as sample_volume
+from ...scene.model import DirectionalLight
+from ..base import STAGES, read_rgb
+from ..dr.renderer import DRRenderer
+from ..registry import register
 
 MAX_VPLS = 4096
 SEED = 20100916  # fixed: the same frame always gets the same VPLs

@@ -9,9 +9,9 @@ defined (deltafield.methods.registry).
 
 from __future__ import annotations
 
-from ..gpu.passes.composite import CompositeVariant
-from .base import Renderer
-from .registry import register
+from ...gpu.passes.composite import CompositeVariant
+from ..base import Renderer
+from ..registry import register
 
 
 @register("dr", settings=("environment_lights",), help="differential rendering: the direct delta from shadow maps only (shadows, no bounce)")

@@ -19,16 +19,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..gpu.lpv import SHVolumes
-from ..gpu.occlusion import object_opacity
-from ..gpu.passes.combine import CombinePass
-from ..gpu.passes.composite import CompositeVariant
-from ..gpu.passes.propagate import PropagatePass
-from ..gpu.passes.publish import PublishPass
-from .base import Renderer
-from .dr import DRRenderer
-from .injection import RSMInjection
-from .registry import register
+from ...gpu.lpv import SHVolumes
+from ...gpu.occlusion import object_opacity
+from ...gpu.passes.combine import CombinePass
+from ...gpu.passes.composite import CompositeVariant
+from ...gpu.passes.propagate import PropagatePass
+from ...gpu.passes.publish import PublishPass
+from ..base import Renderer
+from ..dr.renderer import DRRenderer
+from ..injection import RSMInjection
+from ..registry import register
 
 VOLUME_SETTINGS = ("propagation_steps", "vpl_offset_cells", "lookup_offset_cells",
                    "object_occlusion", "blocked_bounce", "environment_lights")
