@@ -64,7 +64,7 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="few spp and settings: a smoke test, not for the docs")
     parser.add_argument("--scenes", default=",".join(SCENES), help=f"comma-separated (default: {','.join(SCENES)})")
     parser.add_argument("--plot-only", action="store_true", help="redraw the plot from out/eval/results.json")
-    from deltafield.cluster import add_ray_arguments
+    from deltafield.commands.cluster_args import add_ray_arguments
     from deltafield.errors import InputError
 
     add_ray_arguments(parser, None)
@@ -77,7 +77,8 @@ def main(argv=None) -> int:
 
 
 def _main(args) -> int:
-    from deltafield.cluster import JobProgress, check_ray_arguments, connect_args
+    from deltafield.cluster import JobProgress
+    from deltafield.commands.cluster_args import check_ray_arguments, connect_args
 
 
     from deltafield.evaluation import figures, report

@@ -53,8 +53,12 @@ def main(argv=None) -> int:
     if args.frames <= BASELINE_FRAME:
         parser.error(f"--frames must exceed {BASELINE_FRAME} (growth is measured from frame {BASELINE_FRAME})")
 
-    settings = Settings(method=args.method, lpv_resolution=args.lpv_resolution, rsm_resolution=args.rsm_resolution,
-                        propagation_steps=args.propagation_steps)
+    from deltafield.methods import get_method
+
+    steps = {"propagation_steps": args.propagation_steps} \
+        if "propagation_steps" in get_method(args.method).setting_names else {}
+    settings = Settings.of(method=args.method, lpv_resolution=args.lpv_resolution,
+                           rsm_resolution=args.rsm_resolution, **steps)
     scene = demo_scene(args.width, args.height, settings)
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="soak_sequence_"))
     samples: dict[int, float] = {}

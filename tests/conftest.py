@@ -44,3 +44,15 @@ def mi():
     mitsuba = pytest.importorskip("mitsuba")
     select_variant()
     return mitsuba
+
+
+# The suites that start a Ray cluster or a headless browser: `pytest -m "not slow"` leaves them out locally;
+# the README's `pytest -q` (CI) runs them.
+SLOW_FILES = ("test_cluster",)
+SLOW_FIXTURES = {"served", "canvas"}  # tests/test_viewer.py's browser page
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.path.name.startswith(SLOW_FILES) or SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)

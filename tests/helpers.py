@@ -55,11 +55,22 @@ def demo(width: int, height: int, settings: dict = TINY, *, grey: float | None =
     light in the photo to take away)."""
     from deltafield.scene.demo import demo_scene
 
-    scene = demo_scene(width, height, Settings(**(settings | overrides)))
+    scene = demo_scene(width, height, settings_of(settings, **overrides))
     if grey is not None:
         scene.render_background = False
         scene.background_rgb = np.full(scene.background_rgb.shape, grey, np.float32)
     return scene
+
+
+def settings_of(base: dict, **overrides) -> Settings:
+    """Settings from the flat keys of ``base`` that the method (``overrides``' or
+    ``base``'s) reads, with ``overrides`` on top (every one must be read: a test
+    that gives a setting its method ignores is wrong)."""
+    from deltafield.scene.settings import unused_settings
+
+    method = overrides.get("method", base.get("method", Settings().method))
+    dropped = set(unused_settings(method, base))
+    return Settings.of(**{k: v for k, v in base.items() if k not in dropped} | overrides)
 
 
 def tiny_demo(**overrides) -> Scene:

@@ -492,13 +492,14 @@ def test_a_paper_setting_under_the_default_method_says_how_to_keep_the_paper(cli
 
 def test_blocked_bounce_without_object_occlusion(cli, tmp_path):
     doc = base()
+    doc["settings"]["method"] = "dlpv"  # the DLPV's rule (the default method reads neither)
     doc["settings"]["blocked_bounce"] = True
     doc["settings"]["object_occlusion"] = False
     line, path = run_bad_doc(cli, tmp_path, doc)
     assert str(path) in line and "blocked_bounce" in line and "object_occlusion" in line
     path = write_toml(tmp_path, base())
-    line = run_bad(cli, tmp_path, path, "--blocked-bounce", "true", "--object-occlusion", "false")
-    assert line.startswith("deltafield: error: ") and "blocked_bounce" in line
+    line = run_bad(cli, tmp_path, path, "--method", "dlpv", "--blocked-bounce", "true", "--object-occlusion", "false")
+    assert line.startswith("deltafield: error: ") and "blocked_bounce = true needs object_occlusion = true" in line
 
 
 def test_volume_min_not_below_max(cli, tmp_path):

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from deltafield.methods import get_method, method_names
+from deltafield.scene.settings import common_declarations
 from helpers import OUTPUT_FILES
 
 
@@ -43,14 +44,16 @@ SMALL_SETTINGS = {"propagation_steps": "4", "dir_vpls": "16"}
 @pytest.mark.parametrize("method", [m for m in method_names() if m != "dlpv"])
 def test_every_method_writes_the_same_files(cli, tmp_path, method):
     out = tmp_path / method
-    own = [arg for name, value in SMALL_SETTINGS.items() if name in get_method(method).settings
+    own = [arg for name, value in SMALL_SETTINGS.items() if name in get_method(method).setting_names
            for arg in ("--" + name.replace("_", "-"), value)]
     assert cli("demo", "--out", out, "--rsm-resolution", "64", "--lpv-resolution", "8",
                "--method", method, *own).rc == 0
     assert sorted(p.name for p in out.iterdir()) == sorted(OUTPUT_FILES)
     timings = json.loads((out / "timings.json").read_text())
     assert timings["settings"]["method"] == method
-    assert timings["settings"]["dir_vpls"] == (16 if method == "dir" else 256)
+    # the settings the method read, and no other method's
+    assert set(timings["settings"]) == {d.flat for d in common_declarations()} | set(get_method(method).setting_names)
+    assert timings["settings"].get("dir_vpls") == (16 if method == "dir" else None)
     composite = cv2.imread(str(out / "composite.png")).astype(int)
     no_light = cv2.imread(str(out / "no_illumination.png")).astype(int)
     mask = cv2.imread(str(out / "mask.png"), cv2.IMREAD_GRAYSCALE) > 0

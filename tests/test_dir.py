@@ -15,9 +15,9 @@ from deltafield.gpu.occlusion import fill_enclosed, object_opacity
 from deltafield.gpu.passes.base import colour_target
 from deltafield.gpu.passes.dir_gather import DIRGatherPass
 from deltafield.methods import open_renderer
-from deltafield.methods.dir import (DIRRenderer, ObjectOcclusion, TexelPool, VPLSet, gather_numpy, sample_vpls,
-                                    stratified_indices, transmittance_numpy)
+from deltafield.methods.dir import DIRRenderer, ObjectOcclusion, TexelPool, VPLSet, sample_vpls, stratified_indices
 from deltafield.oracle.cones import coverage
+from deltafield.oracle.dir import gather_numpy, transmittance_numpy
 from deltafield.scene.model import MeshInstance
 from deltafield.scene.shapes import box_mesh
 from helpers import to_toml, tiny_demo, write_toml

@@ -276,11 +276,11 @@ def test_cone_gather_matches_the_oracle(ctx, object_opacity):
         assert np.allclose(np.frombuffer(direct.read(), np.float32).reshape(3, 4, 4)[..., :3], got)
 
 
-TINY = Settings(method="dvct", lpv_resolution=16, rsm_resolution=128, dvct_gather_scale=1)
+TINY = Settings.of(method="dvct", lpv_resolution=16, rsm_resolution=128, dvct_gather_scale=1)
 
 
 def _tiny(**settings):
-    scene = demo_scene(96, 72, dataclasses.replace(TINY, **settings))
+    scene = demo_scene(96, 72, TINY.replace(**settings))
     return scene
 
 

@@ -5,7 +5,6 @@ envmap, and the cones' analytic shadow of a disc under a uniform sky."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import cv2

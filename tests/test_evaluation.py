@@ -145,10 +145,11 @@ def test_the_reference_orbit_is_cached(mi, tmp_path, monkeypatch):
 def test_configured_validates_and_fills_in_the_volume_defaults():
     scene = tiny_scene()
     s = configured(scene, "dlpv", steps=4, **TINY).settings
-    assert (s.method, s.lpv_resolution, s.rsm_resolution, s.propagation_steps, s.object_occlusion,
-            s.blocked_bounce) == ("dlpv", 8, 64, 4, True, False)
-    assert configured(scene, "dlpv_sm", **TINY).settings.propagation_steps == 32
-    assert configured(scene, "dir", vpls=16, **TINY).settings.dir_vpls == 16
+    own = s.method_settings
+    assert (s.method, s.lpv_resolution, s.rsm_resolution, own.propagation_steps, own.object_occlusion,
+            own.blocked_bounce) == ("dlpv", 8, 64, 4, True, False)
+    assert configured(scene, "dlpv_sm", **TINY).settings.method_settings.propagation_steps == 32
+    assert configured(scene, "dir", vpls=16, **TINY).settings.method_settings.vpls == 16
     with pytest.raises(InputError, match="propagation-steps"):
         configured(scene, "dr", steps=8)
     with pytest.raises(InputError, match="dir-vpls"):

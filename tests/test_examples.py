@@ -153,7 +153,8 @@ def test_desk_lights_are_registered_to_the_photo(desk):
     adds: the sky's median cut (its 16 lights give the desk 4 % more than the sky's
     own irradiance, 1.4 % of the desk's light: 0.989 at the file's settings) and
     these small settings' 128^2 maps (about 2 %): measured 0.969."""
-    from deltafield.capture.registration import fit_light_scale, in_volume
+    from deltafield.capture.registration import fit_light_scale
+    from deltafield.methods.registration import in_volume
 
     scene, renderer, _ = desk
     ids, positions = renderer.real_surfaces()

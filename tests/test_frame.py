@@ -159,7 +159,8 @@ def _plate_scene(steps, method, elevation_deg=50.0):
     # A photo well above the lit floor's radiance, so no shadow clamps at zero.
     scene = Scene(camera, np.full((75, 100, 3), 5 * lit_floor, np.float32), [floor], [plate],
                   [DirectionalLight(travel, np.full(3, 2.0))],
-                  Settings(propagation_steps=steps, rsm_resolution=128, lpv_resolution=16, method=method))
+                  Settings.of(rsm_resolution=128, lpv_resolution=16, method=method,
+                              **({"propagation_steps": steps} if method != "dr" else {})))
     # Floor points in the plate's umbra, by casting each pixel's ray onto y = 0.
     jj, ii = np.mgrid[0:75, 0:100]
     rays = np.stack([(ii - k[0, 2]) / k[0, 0], (jj - k[1, 2]) / k[1, 1], np.ones(ii.shape)], -1) \
@@ -265,8 +266,8 @@ def test_rho_and_mu_shaded_in_one_pass_equal_two_passes(ctx, monkeypatch, degree
     with open_renderer(scene, ctx) as renderer:
         paired = read(renderer)
 
-    def one_map_at_a_time(self, light, view, gbuffer, rho, mu, clear):
-        for wanted, rsm, target in ((rho, self.rsm_rho, self.direct_fbo), (mu, self.rsm_mu, self.direct_mu_fbo)):
+    def one_map_at_a_time(self, light, view, maps, gbuffer, rho, mu, clear):
+        for wanted, rsm, target in ((rho, maps.rho, self.direct_fbo), (mu, maps.mu, self.direct_mu_fbo)):
             if wanted:
                 self.shade_pass.run(gbuffer=gbuffer, light=light, view=view, shadow_map=rsm.depth,
                                     exit_depth=rsm.exit_depth, irradiance=target, clear=clear)
@@ -340,7 +341,7 @@ def test_spot_light_keeps_the_contact_shadow_of_a_small_cube(ctx):
     k = np.array([[400.0, 0, 79.5], [0, 400.0, 59.5], [0, 0, 1]])
     camera = Camera(160, 120, k, np.zeros(5), look_at_world_to_camera((0.05, 0.5, 0.15), (0.05, 0.0, 0.0)))
     scene = Scene(camera, np.full((120, 160, 3), 1.0, np.float32), [floor], [cube], [spot],
-                  Settings(rsm_resolution=512, lpv_resolution=16, propagation_steps=4, method="dr"))
+                  Settings(rsm_resolution=512, lpv_resolution=16, method="dr"))
     renderer, images, pos_id = _frame(scene, ctx)
     p = pos_id[..., :3].astype(np.float64)
     on_floor = (np.abs(p[..., 1]) < 1e-4) & (pos_id[..., 3] > 0) & ~images.mask

@@ -1,6 +1,7 @@
 """Golden images: the panels and the composite of the built-in demo and of
 examples/tabletop/scene.toml (the DLPV), and of the demo by the default method
-(dvct), rendered small on llvmpipe through
+(dvct), and a small composite of the demo by every registered method and
+variant (``methods/<method>[-<variant>]``), rendered on llvmpipe through
 ``deltafield.api.render_files``, against PNGs under ``tests/golden/<scene>/``.
 
 Tolerance, per image (8-bit sRGB, per channel):
@@ -33,6 +34,7 @@ import numpy as np
 import pytest
 
 from deltafield.api import render_files
+from deltafield.methods import all_methods
 from helpers import EXAMPLES, demo, scaled_camera
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
@@ -67,8 +69,26 @@ def _demo_dvct():
     return demo(WIDTH, HEIGHT, {"method": "dvct", "rsm_resolution": 128, "lpv_resolution": 16})
 
 
-SCENES = {"demo": _demo, "tabletop": _tabletop, "demo_dvct": _demo_dvct}
-CASES = [pytest.param(scene, name, id=f"{scene}-{name.removesuffix('.png')}") for scene in SCENES for name in IMAGES]
+# One small composite for every registered method and each variant its spec declares (a new method gets its
+# golden from the registry: the test fails, naming the file to write, until it has one).
+METHOD_SIZE = (64, 48)
+METHOD_SETTINGS = {"rsm_resolution": 64, "lpv_resolution": 8, "propagation_steps": 4, "dir_vpls": 32}
+
+
+def method_cases() -> dict[str, dict]:
+    """{golden folder: the flat settings of a method and variant} (``methods/dvct-extinction``)."""
+    return {f"methods/{spec.name}" + (f"-{variant}" if variant else ""): {"method": spec.name} | dict(changes)
+            for spec in all_methods() for variant, changes in {"": {}, **spec.variants}.items()}
+
+
+def _method_scene(settings: dict):
+    return lambda: demo(*METHOD_SIZE, METHOD_SETTINGS, **settings)
+
+
+SCENES = {"demo": _demo, "tabletop": _tabletop, "demo_dvct": _demo_dvct} | {
+    case: _method_scene(settings) for case, settings in method_cases().items()}
+CASES = [pytest.param(scene, name, id=f"{scene}-{name.removesuffix('.png')}") for scene in SCENES
+         for name in (("composite.png",) if scene.startswith("methods/") else IMAGES)]
 
 
 @pytest.fixture(scope="module")

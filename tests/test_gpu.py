@@ -14,14 +14,14 @@ from deltafield.gpu.lpv import Atlas, LPVGrid, SHVolumes, grid_for
 from deltafield.gpu.passes.base import RenderPass
 from deltafield.gpu.passes.combine import CombinePass
 from deltafield.gpu.passes.compact import CompactPass
-from deltafield.gpu.passes.inject import InjectPass
+from deltafield.gpu.passes.inject import InjectionOffsets, InjectPass
 from deltafield.gpu.passes.propagate import PropagatePass
 from deltafield.gpu.passes.publish import PublishPass
 from deltafield.gpu.passes.resolve import ResolvePass
 from deltafield.methods.dlpv import propagate_delta
 from deltafield.oracle import lpv, sh
 from deltafield.scene.demo import demo_scene
-from deltafield.scene.model import Camera, Settings
+from deltafield.scene.model import Camera
 from helpers import small_demo
 
 # -- the context ------------------------------------------------------------------------
@@ -134,7 +134,7 @@ def _inject_delta(ctx, atlas, grid, rho, mu, settings, first_object_id=None):
     texel_list = CompactPass(ctx).make_list(rho.resolution, "test")
     CompactPass(ctx).run(rsm_rho=rho, rsm_mu=mu, texel_list=texel_list,
                          points_per_texel=InjectPass.points_per_texel(first_object_id))
-    InjectPass(ctx).run(rsm_rho=rho, rsm_mu=mu, texel_list=texel_list, grid=grid, settings=settings, atlas=atlas,
+    InjectPass(ctx).run(rsm_rho=rho, rsm_mu=mu, texel_list=texel_list, grid=grid, offsets=settings, atlas=atlas,
                         first_object_id=first_object_id)
 
 
@@ -157,7 +157,7 @@ def test_delta_injection_matches_oracle(ctx, mode):
     ids_mu = np.where(rng.uniform(size=ids_rho.shape) < 0.5, ids_rho, rng.integers(0, 2, ids_rho.shape))
     rho_tex, rho = _random_rsm(ctx, rng, n_side, ids_rho)
     mu_tex, mu = _random_rsm(ctx, rng, n_side, ids_mu.astype(float))
-    settings = Settings(lpv_resolution=RES, vpl_offset_cells=0.0, lookup_offset_cells=0.0, direct_injection=mode)
+    settings = InjectionOffsets(vpl_offset_cells=0.0, lookup_offset_cells=0.0, direct_rho_term=mode == "two_step")
     grid = LPVGrid(ORIGIN, CELL, RES)
     atlas = Atlas.make(ctx, RES, "test")
     atlas.clear()
@@ -181,7 +181,7 @@ def test_split_injection_puts_os_own_vpls_apart_from_the_rest(ctx):
     ids_mu = np.where(ids_mu == 2, 1, ids_mu).astype(float)  # O is not in mu
     rho_tex, rho = _random_rsm(ctx, rng, n_side, ids_rho)
     mu_tex, mu = _random_rsm(ctx, rng, n_side, ids_mu)
-    settings = Settings(lpv_resolution=RES, vpl_offset_cells=0.0, lookup_offset_cells=0.0)
+    settings = InjectionOffsets(vpl_offset_cells=0.0, lookup_offset_cells=0.0, direct_rho_term=True)
     grid = LPVGrid(ORIGIN, CELL, RES)
     split, whole = Atlas.make(ctx, RES, "test.split"), Atlas.make(ctx, RES, "test.whole")
     split.clear()
@@ -200,7 +200,7 @@ def test_split_injection_puts_os_own_vpls_apart_from_the_rest(ctx):
 
 def test_injection_offsets_move_points_by_cells(ctx):
     """VPLs and direct light sit the set number of cells along the texel's normal."""
-    settings = Settings(lpv_resolution=RES, vpl_offset_cells=1.0, lookup_offset_cells=1.0)
+    settings = InjectionOffsets(vpl_offset_cells=1.0, lookup_offset_cells=1.0, direct_rho_term=True)
     pos = ORIGIN + (np.array([[3, 3, 3]]) + 0.5) * CELL
     normal = np.array([[0.0, 1.0, 0.0]])
     rho = {"pos": pos, "id": np.array([2.0]), "normal": normal, "flux": np.ones((1, 3)), "flux_in": np.ones((1, 3))}

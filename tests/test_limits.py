@@ -11,7 +11,7 @@ import pytest
 
 from deltafield import limits
 from deltafield.errors import InputError
-from deltafield.methods import open_renderer
+from deltafield.methods import all_methods, open_renderer
 from helpers import TINY, demo, tiny_demo, write_toml
 
 BYTES = {"f1": 1, "u1": 1, "i1": 1, "f2": 2, "u2": 2, "i2": 2, "f4": 4, "u4": 4, "i4": 4}
@@ -66,9 +66,9 @@ class Allocations:
         return obj
 
 
-CASES = [("dr", {}), ("dir", {}), ("dir", {"dir_visibility": "object"}), ("dlpv", {}),
-         ("dlpv", {"propagate_direct": True}), ("dlpv_sm", {}), ("dvct", {}), ("dvct", {"dvct_gather_scale": 1}),
-         ("dvct", {"environment": True}), ("dlpv", {"environment": True})]
+# Every registered method, at its defaults, in each variant its spec declares, and lit by an environment.
+CASES = [(spec.name, dict(variant)) for spec in all_methods() for variant in ({}, *spec.variants.values())] + \
+        [(spec.name, {"environment": True}) for spec in all_methods()]
 
 
 def _sky(tmp_path):

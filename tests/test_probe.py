@@ -21,9 +21,10 @@ from deltafield.capture.fisheye import (
     sample_latlong,
     simulate_probe,
 )
-from deltafield.capture.probe import lights_from_probe, read_probe_image, sample_probe
+from deltafield.capture.probe import read_probe_image, sample_probe
 from deltafield.errors import InputError
 from deltafield.imageio import encode_exr, encode_png, srgb8
+from deltafield.scene.environment import lights_from_probe
 from helpers import GRACE, needs_shared, run_command
 
 needs_grace = needs_shared("data/probes/grace.hdr")
@@ -139,16 +140,16 @@ def test_rotate_deg_turns_plus_z_towards_plus_x():
     plain = mapping_for("equidistant", 96)
     img = disc_probe(plain, towards, 5.0, (50.0, 50.0, 50.0))
     turned = mapping_for("equidistant", 96, rotate_deg=90.0)
-    light = sample_probe(img, turned, 1).lights[0]
-    assert angle_deg(-light.direction_world, direction(30.0, 90.0)) < 0.2
+    travel = sample_probe(img, turned, 1).direction_world[0]
+    assert angle_deg(-travel, direction(30.0, 90.0)) < 0.2
 
 
 def test_mirror_flips_azimuth():
     towards = direction(30.0, 60.0)
     plain = mapping_for("equidistant", 96)
     img = disc_probe(plain, towards, 5.0, (50.0, 50.0, 50.0))
-    light = sample_probe(img[:, ::-1], mapping_for("equidistant", 96, mirror=True), 1).lights[0]
-    assert angle_deg(-light.direction_world, towards) < 0.2
+    travel = sample_probe(img[:, ::-1], mapping_for("equidistant", 96, mirror=True), 1).direction_world[0]
+    assert angle_deg(-travel, towards) < 0.2
 
 
 # -- solid angles and energy ---------------------------------------------------------------
@@ -169,10 +170,10 @@ def test_uniform_probe_gives_pi_l_on_upward_plane(model):
     radiance = np.array([1.0, 0.5, 0.25])
     img = np.broadcast_to(radiance, (m.height, m.width, 3)).astype(np.float32)
     result = sample_probe(img, m, 256, min_elevation_deg=0.0)
-    e_up = sum(lt.irradiance_w_m2 * max(0.0, -float(lt.direction_world @ [0, 1, 0])) for lt in result.lights)
+    e_up = sum(e * max(0.0, -float(d @ [0, 1, 0])) for d, e in zip(result.direction_world, result.irradiance_w_m2))
     assert np.allclose(e_up / (math.pi * radiance), 1.0, atol=0.01)
     assert np.allclose(result.total_w_m2, 2 * math.pi * radiance, rtol=1e-9)
-    assert all(lt.direction_world[1] <= 1e-9 for lt in result.lights)  # all travel downwards
+    assert np.all(result.direction_world[:, 1] <= 1e-9)  # all travel downwards
 
 
 @pytest.mark.parametrize("model", PROBE_MODELS)
@@ -184,14 +185,15 @@ def test_bright_disc_gives_one_light_at_its_direction(model):
     img = disc_probe(m, towards, radius_deg, radiance)
     disc_w_m2 = radiance * 2 * math.pi * (1 - math.cos(math.radians(radius_deg)))
 
-    (light,) = sample_probe(img, m, 1).lights
-    assert angle_deg(-light.direction_world, towards) < 1.0
-    assert np.allclose(light.irradiance_w_m2 / disc_w_m2, 1.0, atol=0.01)
+    one = sample_probe(img, m, 1)
+    assert len(one.direction_world) == 1
+    assert angle_deg(-one.direction_world[0], towards) < 1.0
+    assert np.allclose(one.irradiance_w_m2[0] / disc_w_m2, 1.0, atol=0.01)
 
     # With more lights, all of them land on the disc and share its energy exactly.
-    lights16 = sample_probe(img, m, 16).lights
-    assert max(angle_deg(-lt.direction_world, towards) for lt in lights16) < radius_deg + 1.0
-    assert np.allclose(sum(lt.irradiance_w_m2 for lt in lights16), light.irradiance_w_m2, rtol=1e-12)
+    lights16 = sample_probe(img, m, 16)
+    assert max(angle_deg(-d, towards) for d in lights16.direction_world) < radius_deg + 1.0
+    assert np.allclose(sum(lights16.irradiance_w_m2), one.irradiance_w_m2[0], rtol=1e-12)
 
 
 def test_lights_sum_to_total_and_are_deterministic():
@@ -201,19 +203,18 @@ def test_lights_sum_to_total_and_are_deterministic():
     m = mapping_for("equisolid", 64)
     a = sample_probe(img, m, 37)
     b = sample_probe(img, m, 37)
-    assert len(a.lights) == 37
-    total = sum(lt.irradiance_w_m2 for lt in a.lights)
+    assert a.direction_world.shape == a.irradiance_w_m2.shape == (37, 3)
+    total = sum(a.irradiance_w_m2)
     assert np.allclose(total, a.total_w_m2, rtol=1e-12, atol=0)
-    for la, lb in zip(a.lights, b.lights):
-        assert np.array_equal(la.direction_world, lb.direction_world)
-        assert np.array_equal(la.irradiance_w_m2, lb.irradiance_w_m2)
+    assert np.array_equal(a.direction_world, b.direction_world)
+    assert np.array_equal(a.irradiance_w_m2, b.irradiance_w_m2)
     assert np.array_equal(a.labels, b.labels)
     # Listed by mean radiance (energy / solid angle), highest first: the 500 W/(m^2 sr) spot leads.
-    lum = np.array([float(lt.irradiance_w_m2 @ [0.2126, 0.7152, 0.0722]) for lt in a.lights])
+    lum = a.irradiance_w_m2 @ [0.2126, 0.7152, 0.0722]
     assert np.allclose(a.mean_radiance_w_m2_sr, lum / a.solid_angle_sr, rtol=1e-9)
     assert list(a.mean_radiance_w_m2_sr) == sorted(a.mean_radiance_w_m2_sr, reverse=True)
     assert a.mean_radiance_w_m2_sr[0] > 100.0 and np.isclose(a.energy_share.sum(), 1.0)
-    assert np.allclose([np.linalg.norm(lt.direction_world) for lt in a.lights], 1.0)
+    assert np.allclose(np.linalg.norm(a.direction_world, axis=1), 1.0)
 
 
 def test_below_horizon_is_ignored_for_fisheye_and_configurable_for_latlong():
@@ -230,7 +231,7 @@ def test_below_horizon_is_ignored_for_fisheye_and_configurable_for_latlong():
     kept = sample_probe(fe, tilted, 8)
     # Two hemispheres whose poles are 40 degrees apart overlap in a lune of 2 (pi - 40 deg).
     assert kept.solid_angle_total_sr == pytest.approx(2 * (math.pi - math.radians(40.0)), rel=2e-3)
-    assert all(-lt.direction_world[1] >= -1e-9 for lt in kept.lights)
+    assert np.all(-kept.direction_world[:, 1] >= -1e-9)
     assert sample_probe(fe, tilted, 8, min_elevation_deg=-90.0).solid_angle_total_sr == pytest.approx(2 * math.pi)
 
 
@@ -243,16 +244,16 @@ def test_below_horizon_is_ignored_for_fisheye_and_configurable_for_latlong():
 def test_simulated_fisheye_agrees_with_latlong_source(grace, model, rotate_deg):
     source = make_mapping("latlong", grace.shape[1], grace.shape[0])
     ref16 = sample_probe(grace, source, 16, min_elevation_deg=0.0)
-    ref1 = sample_probe(grace, source, 1, min_elevation_deg=0.0).lights[0]
+    ref1 = sample_probe(grace, source, 1, min_elevation_deg=0.0).direction_world[0]
 
     lens = mapping_for(model, 128, rotate_deg=rotate_deg)
     photo = simulate_probe(grace, lens)
     got16 = sample_probe(photo, lens, 16)
-    got1 = sample_probe(photo, lens, 1).lights[0]
+    got1 = sample_probe(photo, lens, 1).direction_world[0]
 
     assert np.allclose(got16.total_w_m2 / ref16.total_w_m2, 1.0, atol=0.01)
-    assert angle_deg(got1.direction_world, ref1.direction_world) < 0.3
-    nearest = min(angle_deg(got16.lights[0].direction_world, lt.direction_world) for lt in ref16.lights)
+    assert angle_deg(got1, ref1) < 0.3
+    nearest = min(angle_deg(got16.direction_world[0], d) for d in ref16.direction_world)
     assert nearest < 1.5
 
 
@@ -273,7 +274,7 @@ def test_tilted_fisheye_agrees_with_latlong_source(grace):
     ref_dir = ((flux @ [0.2126, 0.7152, 0.0722])[..., None] * geom.dir_world).reshape(-1, 3).sum(axis=0)
 
     assert np.allclose(got.total_w_m2 / ref_total, 1.0, atol=0.01)
-    assert angle_deg(-got.lights[0].direction_world, ref_dir) < 0.3
+    assert angle_deg(-got.direction_world[0], ref_dir) < 0.3
 
 
 def test_simulator_blacks_out_beyond_the_circle():
@@ -292,9 +293,9 @@ def test_grace_is_stable_from_16_to_64_lights(grace):
     m = make_mapping("latlong", grace.shape[1], grace.shape[0])
     r16 = sample_probe(grace, m, 16)
     r64 = sample_probe(grace, m, 64)
-    assert len(r16.lights) == 16 and len(r64.lights) == 64
+    assert len(r16.direction_world) == 16 and len(r64.direction_world) == 64
     assert np.allclose(r16.total_w_m2, r64.total_w_m2, rtol=1e-12)
-    assert np.allclose(sum(lt.irradiance_w_m2 for lt in r64.lights), r64.total_w_m2, rtol=1e-12)
+    assert np.allclose(sum(r64.irradiance_w_m2), r64.total_w_m2, rtol=1e-12)
     # The 64 regions refine the 16: each lies inside one of them, and every one of the 16
     # keeps its energy and, as the energy-weighted mean of its children, its direction.
     used = r16.labels >= 0
@@ -302,15 +303,15 @@ def test_grace_is_stable_from_16_to_64_lights(grace):
     for j in range(64):
         assert np.unique(r16.labels[r64.labels == j]).size == 1
     luminance = np.array([0.2126, 0.7152, 0.0722])
-    for i, light in enumerate(r16.lights):
-        children = [r64.lights[j] for j in np.unique(r64.labels[r16.labels == i])]
-        energy = sum(lt.irradiance_w_m2 for lt in children)
-        assert np.allclose(energy, light.irradiance_w_m2, rtol=1e-9)
-        mean_dir = sum((lt.irradiance_w_m2 @ luminance) * lt.direction_world for lt in children)
-        assert angle_deg(mean_dir, light.direction_world) < 1.5
+    for i, (travel, irradiance) in enumerate(zip(r16.direction_world, r16.irradiance_w_m2)):
+        children = np.unique(r64.labels[r16.labels == i])
+        energy = sum(r64.irradiance_w_m2[children])
+        assert np.allclose(energy, irradiance, rtol=1e-9)
+        mean_dir = sum((r64.irradiance_w_m2[j] @ luminance) * r64.direction_world[j] for j in children)
+        assert angle_deg(mean_dir, travel) < 1.5
     # The dominant lights (grace's lamps, compact regions) keep their place.
-    for light in r16.lights[:3]:
-        assert min(angle_deg(light.direction_world, lt.direction_world) for lt in r64.lights) < 1.0
+    for travel in r16.direction_world[:3]:
+        assert min(angle_deg(travel, d) for d in r64.direction_world) < 1.0
 
 
 @needs_grace

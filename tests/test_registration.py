@@ -1,19 +1,15 @@
-"""Radiometric registration (capture/registration.py): the light scale and white
-balance fitted to a photo, albedo from a photo, on synthetic arrays and on a GL
-render of the demo. The real desk's registration is in test_examples.py."""
+"""Radiometric registration (capture/registration.py, methods/registration.py):
+the light scale and white balance fitted to a photo, albedo from a photo, on
+synthetic arrays and on a GL render of the demo. The real desk's registration
+is in test_examples.py."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from deltafield.capture.registration import (
-    albedo_from_photo,
-    fit_light_scale,
-    irradiance_from_render,
-    register_renderer,
-    scale_lights,
-)
+from deltafield.capture.registration import albedo_from_photo, fit_light_scale, irradiance_from_render
+from deltafield.methods.registration import register_renderer, scale_lights
 from deltafield.errors import InputError
 from deltafield.scene.model import DirectionalLight, SpotLight
 from helpers import TINY, demo

@@ -128,7 +128,7 @@ def test_missing_scene_and_missing_gt_npz(tmp_path):
 
 @needs_shared("data/probes/grace.hdr")
 def test_scene_lit_by_a_probe(tmp_path):
-    from deltafield.capture.probe import lights_from_probe
+    from deltafield.scene.environment import lights_from_probe
     from deltafield.scene.loader import load_scene
 
     doc = tomllib.loads((EXAMPLES / "tabletop" / "scene.toml").read_text())

@@ -17,7 +17,7 @@ def test_sequence_is_deterministic_and_its_flicker_is_the_mean_change(ctx, metho
     from deltafield.evaluation.metrics import flicker
     from deltafield.sequence import render_sequence
 
-    scene = tiny_demo(method=method, dir_vpls=16)
+    scene = tiny_demo(method=method, **({"dir_vpls": 16} if method == "dir" else {}))
     a = render_sequence(scene, 6.0, 3, ctx)
     b = render_sequence(scene, 6.0, 3, ctx)
     for x, y in zip(a["composites"], b["composites"]):

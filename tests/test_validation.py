@@ -34,7 +34,7 @@ def _delta_error(images, gt):
 
 @pytest.mark.parametrize("name", SCENES)
 def test_camera_and_units_match_the_path_tracer(ctx, name):
-    renderer, images, gt = _run(ctx, name, rsm_resolution=256, lpv_resolution=16, propagation_steps=8)
+    renderer, images, gt = _run(ctx, name, rsm_resolution=256, lpv_resolution=16)
     ours, theirs = images.mask, gt["mask"] > 0
     assert (ours & theirs).sum() / (ours | theirs).sum() > 0.93
     # Our render of the real scene alone is its direct light; the path tracer's mu

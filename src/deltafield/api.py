@@ -3,17 +3,16 @@ the files of the command-line contract, benchmark it."""
 
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
 
 from .errors import InputError
 from .evaluation.timing import time_frames
 from .methods import open_renderer
-from .methods.registry import methods_using, unused_settings
+from .scene.settings import methods_using, unused_settings
 from .outputs import frame_files, timings_record
 from .scene.model import Scene
-from .scene.schema import SettingsSpec
+from .scene.settings_schema import settings_model
 
 
 def apply_overrides(scene: Scene, overrides: dict) -> Scene:
@@ -22,9 +21,9 @@ def apply_overrides(scene: Scene, overrides: dict) -> Scene:
     overrides = {k: v for k, v in overrides.items() if v is not None}
     if not overrides:
         return scene
-    merged = dataclasses.asdict(scene.settings) | overrides
+    merged = scene.settings.flat() | overrides
     try:
-        spec = SettingsSpec.model_validate(merged)
+        spec = settings_model().model_validate(merged)
     except Exception as exc:
         err = exc.errors()[0]  # type: ignore[attr-defined]
         field = ".".join(str(p) for p in err["loc"])
@@ -34,7 +33,10 @@ def apply_overrides(scene: Scene, overrides: dict) -> Scene:
         users = methods_using(name)
         raise InputError(f"--{name.replace('_', '-')}: only the {', '.join(users)} method{'s' * (len(users) > 1)} "
                          f"read{'s' * (len(users) == 1)} it, not {spec.method}")
-    return scene.with_settings(**spec.model_dump())
+    try:
+        return scene.with_settings(**overrides)
+    except ValueError as exc:  # a rule between the method's settings
+        raise InputError(str(exc)) from None
 
 
 def render_files(scene: Scene, ctx=None) -> dict[str, bytes]:
@@ -46,7 +48,7 @@ def render_files(scene: Scene, ctx=None) -> dict[str, bytes]:
         extra = {"static_ms": {"lpv_mu": round(renderer.static_ms, 4)}}
         if renderer.registration is not None:
             extra["registration"] = renderer.registration
-        record = timings_record(renderer.renderer, scene.settings, stages, extra)
+        record = timings_record(renderer.gl_renderer, scene.settings, stages, extra)
         return frame_files(renderer.scene, renderer.grid, images, record)
 
 
@@ -65,7 +67,7 @@ def benchmark(scene: Scene, frames: int = 30, warmup: int = 3) -> dict:
         raise InputError(f"--frames: at least 20 frames are needed for a median, got {frames}")
     with open_renderer(scene) as renderer:  # its own context, released with it
         timing = time_frames(renderer, frames, warmup)
-        record = timings_record(renderer.renderer, scene.settings, timing.median_stages_ms)
+        record = timings_record(renderer.gl_renderer, scene.settings, timing.median_stages_ms)
         record["total_ms"] = round(timing.median_ms, 4)
         # Frames after which only the camera moved (footage): the light side reused.
         record["camera_only_ms"] = round(time_frames(renderer, frames, 1, camera_only=True).median_ms, 4)

@@ -1,36 +1,21 @@
-"""Batch jobs on a Ray cluster (``--ray`` of ``sequence``, ``reference``,
-``video`` and ``scripts/evaluate.py``; docs/cluster.md).
+"""Batch jobs on a Ray cluster (``--ray`` of ``sequence``, ``reference``, ``video`` and
+``scripts/evaluate.py``; docs/cluster.md).
 
-Ray is an optional extra (``pip install 'deltafield[cluster]'``); nothing here
-imports it before :func:`import_ray`, so the rest of deltafield runs without.
+Ray is an optional extra (``pip install 'deltafield[cluster]'``); nothing here imports it
+before :func:`import_ray`, so the rest of deltafield runs without. The command-line options
+(``--ray``, ``--resume``, ...) and their checks are :mod:`deltafield.commands.cluster_args`.
 
-One scheduler serves every job (:func:`run_tasks`): a job is a list of
-:class:`Task` (consecutive frames, image tiles, evaluation runs); each runs as a
-Ray task calling a module-level function of deltafield with the job's shared
-arguments (put in the object store once) and the task's own. The driver keeps
-a bounded number of tasks in flight, takes results as they complete and yields
-them in task order (buffering those that come early), so the caller writes its
-files exactly as a single-process run does: the same bytes.
-
-Rendering tasks share one GL context per worker process
-(:func:`worker_context`, made by its first task and kept: EGL, a GPU where the
-worker has one, llvmpipe otherwise).
-
-Faults: a worker process that dies mid-task (crash, killed, node lost) makes
-the driver submit the task again (up to ``MAX_RETRIES`` times, retried by the
-driver rather than by Ray so that every failed attempt can be listed); a
-task's results are kept once, so nothing is lost or delivered twice. A task's
-own error (bad input found in a frame, no GL context on a worker) is not
-retried: it comes back as a message and stops the job with one line.
-
-Progress (:class:`JobProgress`): ``deltafield.progress.Progress``'s line, plus
-tasks done and in flight and each worker's throughput; the failed attempts
-are listed at the end, one line each.
+One scheduler serves every job (:func:`run_tasks`): a job is a list of :class:`Task`, each
+run as a Ray task calling a module-level function of deltafield with the job's shared
+arguments (put in the object store once) and its own; a bounded number are in flight and
+the results come in task order, so the caller writes the same bytes as a single process.
+Rendering tasks share one GL context per worker process (:func:`worker_context`). A worker
+that dies mid-task makes the driver submit the task again (up to ``MAX_RETRIES`` times, each
+failed attempt listed by :class:`JobProgress`); a task's own error stops the job in one line.
 """
 
 from __future__ import annotations
 
-import argparse
 import logging
 import os
 import socket
@@ -39,7 +24,6 @@ import time
 import warnings
 from contextlib import closing, contextmanager
 from dataclasses import dataclass, replace
-from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Iterable, Iterator
 
 from .errors import GPUError, InputError
@@ -50,10 +34,7 @@ if TYPE_CHECKING:
 
 RAY_MISSING = "--ray: Ray is not installed; pip install 'deltafield[cluster]'"
 MAX_RETRIES = 3  # a task whose worker died is submitted again up to this many times
-LOCAL_RAY = ""  # --ray without an address
 CONNECT_TIMEOUT_S = 5.0  # for a cluster address to accept a connection
-EXTRA = "cluster (Ray, pip install 'deltafield[cluster]')"
-_PNG_END = b"IEND\xaeB`\x82"  # the last 8 bytes of every whole PNG
 
 _worker_ctx = None  # this worker process's GL context, made by its first task
 
@@ -76,63 +57,6 @@ def worker_context():
         _worker_ctx = create_context()
     activate(_worker_ctx)  # the renderer of an earlier task may have left another current
     return _worker_ctx
-
-
-# -- the command-line options -------------------------------------------------------------
-
-def add_ray_arguments(parser: argparse.ArgumentParser, chunk_unit: str | None, default_chunk: int = 1,
-                      resume_help: str | None = None) -> None:
-    """``--ray [ADDRESS]``, ``--ray-workers N``, ``--ray-chunk`` (of ``chunk_unit``;
-    none where it is None) and, where ``resume_help`` is given, ``--resume``."""
-    group = parser.add_argument_group(EXTRA)
-    group.add_argument("--ray", metavar="ADDRESS", nargs="?", const=LOCAL_RAY,
-                       help="run on Ray: a local instance without ADDRESS, else the cluster at ADDRESS "
-                            "(auto, ray://host:port); put it after the positional arguments, or write --ray=ADDRESS")
-    group.add_argument("--ray-workers", metavar="N", type=int,
-                       help="workers of the local Ray instance (default: one per core)")
-    if chunk_unit is not None:
-        group.add_argument("--ray-chunk", metavar=chunk_unit.upper(), type=int, default=default_chunk,
-                           help=f"{chunk_unit} per task (default {default_chunk})")
-    if resume_help is not None:
-        group.add_argument("--resume", action="store_true", help=resume_help)
-    parser.set_defaults(ray_default_chunk=default_chunk, ray_chunk_unit=chunk_unit)
-
-
-def check_ray_arguments(args: argparse.Namespace) -> bool:
-    """Whether ``--ray`` was given; the cluster options checked (one-line
-    errors), and Ray's presence when it was, before anything is written."""
-    if args.ray is None:
-        for given, option in ((getattr(args, "resume", False), "--resume"),
-                              (args.ray_workers is not None, "--ray-workers"),
-                              (getattr(args, "ray_chunk", None) not in (None, args.ray_default_chunk),
-                               "--ray-chunk")):
-            if given:
-                raise InputError(f"{option}: only with --ray")
-        return False
-    if getattr(args, "ray_chunk", 1) < 1:
-        raise InputError(f"--ray-chunk: must be at least 1 {args.ray_chunk_unit.rstrip('s')}, got {args.ray_chunk}")
-    if args.ray_workers is not None and (args.ray_workers < 1 or args.ray != LOCAL_RAY):
-        raise InputError(f"--ray-workers: a positive count, for a local instance only (--ray without an "
-                         f"address), got {args.ray_workers}" + (f" with --ray {args.ray}" if args.ray else ""))
-    if args.ray not in (LOCAL_RAY, "auto"):
-        host_port(args.ray)
-    import_ray()  # not installed: one line, before anything is looked at or written
-    return True
-
-
-def complete_png(path: Path) -> bool:
-    """A PNG written whole (renames make a partial one impossible, but a file
-    of that name from elsewhere may be anything): PNG start and end (--resume)."""
-    try:
-        with open(path, "rb") as f:
-            head = f.read(8)
-            f.seek(0, 2)
-            if f.tell() < 16:
-                return False
-            f.seek(-8, 2)
-            return head == b"\x89PNG\r\n\x1a\n" and f.read(8) == _PNG_END
-    except OSError:
-        return False
 
 
 # -- connecting -----------------------------------------------------------------------------
@@ -186,11 +110,6 @@ def check_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
         socket.create_connection(host_port(address), timeout=timeout_s).close()
     except OSError as exc:
         raise InputError(f"--ray: could not join {address} ({exc.strerror or type(exc).__name__})") from None
-
-
-def connect_args(args: argparse.Namespace):
-    """:func:`connect` for the parsed ``--ray`` / ``--ray-workers``."""
-    return connect(args.ray or None, args.ray_workers)
 
 
 def _first_line(exc: BaseException) -> str:

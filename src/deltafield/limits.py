@@ -31,8 +31,8 @@ faster).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+from typing import Callable
 from functools import lru_cache
 from pathlib import Path
 
@@ -45,7 +45,6 @@ DEPTH = 4  # bytes a depth texel (24-bit depth, stored in 32)
 RSM_TEXEL = 4 * RGBA32F + 2 * DEPTH
 SH_CELL_FIELD = 3 * 16  # an SH field's cell: RGB x 4 coefficients, float32 (gpu/lpv.py: SHVolumes)
 MESH_FACE = 3 * 8 * F32  # a triangle soup's face: 3 corners x (position, normal, uv) float32
-DIR_VPL_SETS = 3  # gpu/passes/dir_gather.py: make_buffer holds this many sets of MAX_VPLS (methods/dir.py)
 
 # Host bytes beside the GPU objects, at the peak of a render and its files
 # (fitted to peak RSS measured on this machine, docs/performance.md "Limits",
@@ -77,7 +76,6 @@ S_OUTPUT_PER_PIXEL = 3e-6  # a render's panels read back and its files encoded, 
 S_OUTPUT_PER_CELL = 3e-6  # the volume read back, its opacity and overlay, per cell (volume methods)
 
 SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast")
-VOLUME_METHODS = ("dlpv", "dlpv_sm", "dvct")
 
 
 @dataclass(frozen=True)
@@ -104,15 +102,62 @@ class Estimate:
         return sum(self.host.values())
 
 
-def _mip_cells(n: int) -> int:
-    """Cells of a cubic 3D texture of edge ``n`` with its whole mip chain."""
-    return sum(max(1, n >> level) ** 3 for level in range(n.bit_length()))
+
+@dataclass(frozen=True)
+class GLNeed:
+    """A size the GL implementation must hold: ``limit`` "2d" (a target's side in
+    texels), "3d" (a 3D texture's edge) or "storage" (a storage block's bytes);
+    ``message(limit)`` the refusal (after the scene's name) given the limit."""
+
+    limit: str
+    amount: int
+    message: Callable[[int], str]
+
+
+@dataclass(frozen=True)
+class MethodCost:
+    """What a method adds to the common frame (``Renderer.cost``, declared beside
+    the method's set-up): GPU bytes by what holds them, the largest target it
+    makes and frees again at set-up, host bytes, its seconds, and the GL sizes
+    it needs."""
+
+    gpu: dict[str, int] = field(default_factory=dict)
+    largest_temporary: int = 0
+    host: dict[str, int] = field(default_factory=dict)
+    host_per_cell: int = 3 * F32  # without a volume, the panels' volume is zeros (RGB float32)
+    per_texel_light_s: float = 0.0  # a frame's work per RSM texel and light beyond drawing the maps
+    set_up_s: float = 0.0
+    frame_s: float = 0.0
+    gather_s: float = 0.0  # a frame's gather, done again for the delta-only panel
+    outputs_s: float = 0.0
+    delta_panel_relights: bool = True  # the delta-only panel draws every light's maps again
+    needs: tuple[GLNeed, ...] = ()
+
+    def __add__(self, other: "MethodCost") -> "MethodCost":
+        """Two parts' costs together (a method holding both)."""
+        return MethodCost(self.gpu | other.gpu, max(self.largest_temporary, other.largest_temporary),
+                          self.host | other.host, max(self.host_per_cell, other.host_per_cell),
+                          self.per_texel_light_s + other.per_texel_light_s, self.set_up_s + other.set_up_s,
+                          self.frame_s + other.frame_s, self.gather_s + other.gather_s,
+                          self.outputs_s + other.outputs_s, self.delta_panel_relights and other.delta_panel_relights,
+                          self.needs + other.needs)
+
+
+def method_cost(scene) -> MethodCost:
+    from .methods.registry import get_method
+
+    return get_method(scene.settings.method).renderer.cost(scene)
 
 
 def atlas_pixels(lpv_resolution: int) -> tuple[int, int]:
     from .gpu.lpv import atlas_layout
 
     return atlas_layout(lpv_resolution)[1]
+
+
+def mip_cells(n: int) -> int:
+    """Cells of a cubic 3D texture of edge ``n`` with its whole mip chain."""
+    return sum(max(1, n >> level) ** 3 for level in range(n.bit_length()))
 
 
 def light_count(scene) -> int:
@@ -126,147 +171,66 @@ def light_count(scene) -> int:
     return count
 
 
-def gpu_objects(scene) -> dict[str, int]:
+def gbuffer_bytes(scene) -> int:
+    return scene.camera.width * scene.camera.height * (3 * RGBA32F + DEPTH)
+
+
+def gpu_objects(scene, cost: MethodCost | None = None) -> dict[str, int]:
     """Bytes of every texture and buffer a renderer of ``scene`` holds, at the
     peak of a frame (the real scene's own G-buffer exists while the panels are drawn)."""
-    from .gpu.passes.dir_gather import VPL_FLOATS
-    from .methods.dir import MAX_VPLS
-    from .gpu.passes.cone_pack import DELTA_PACKS, REAL_PACKS
-    from .gpu.lpv import grid_for
-    from .methods.dvct import SURFEL_RESOLUTION, gather_scale, second_bounce_surfel_side
+    from .methods.registry import get_method
 
+    cost = method_cost(scene) if cost is None else cost
     s, cam = scene.settings, scene.camera
-    pixels, texels, n = cam.width * cam.height, s.rsm_resolution ** 2, s.lpv_resolution
-    cells = n ** 3
+    pixels, texels = cam.width * cam.height, s.rsm_resolution ** 2
     meshes = sum(MESH_FACE * len(m.faces) + (0 if m.texture_rgb is None or m.uv is None else
                                              3 * F32 * m.texture_rgb.shape[0] * m.texture_rgb.shape[1])
                  for m in list(scene.real) + list(scene.synthetic))
-    gbuffer = pixels * (3 * RGBA32F + DEPTH)
-    method = s.method
-    environment = getattr(scene, "environment", None) is not None
-    surfel_side = min(SURFEL_RESOLUTION, s.rsm_resolution)
-    surfels = method == "dvct" and environment
-    # dvct's second bounce, at set-up: its surfels (3 rgba32f maps), their RSM pair, a black environment texel
-    bounce_side = second_bounce_surfel_side(s)
-    second_bounce = (3 * bounce_side ** 2 * RGBA32F + 2 * bounce_side ** 2 * RSM_TEXEL + 3 * F32
-                     if method == "dvct" and getattr(s, "dvct_real_radiance", "model") == "model"
-                     and getattr(s, "dvct_real_bounces", 1) == 2 else 0)
-    from .methods.registry import get_method
-
+    gbuffer = gbuffer_bytes(scene)
     # Each light's two depth maps and their exit depths, kept for frames after which only the camera moves.
-    kept_depths = 2 * texels * 2 * DEPTH * light_count(scene) if get_method(method).renderer.keeps_light_side else 0
-    parts = {
+    keeps = get_method(s.method).renderer.keeps_light_side
+    kept_depths = 2 * texels * 2 * DEPTH * light_count(scene) if keeps else 0
+    return {
         "meshes": meshes,
         "RSMs of rho and mu (one pair, reused by every light)": 2 * texels * RSM_TEXEL,
         "each light's shadow maps, kept": kept_depths,
         # G-buffer; direct irradiance of rho and mu and the composite; photo (RGB) and lens remap (RG)
         "camera targets": gbuffer + pixels * (3 * RGBA32F + 3 * F32 + 2 * F32),
         # Made and freed again, never two at once: the real scene's G-buffer while the panels
-        # are drawn; dvct's surfels (3 rgba32f maps) while the environment lights them; with
-        # dvct_real_radiance = "photo", the photo's RSM, then a light's RSM without what the camera sees;
-        # dvct's second bounce.
-        "the largest temporary target": max(gbuffer, 3 * surfel_side ** 2 * RGBA32F if surfels else 0,
-                                            _photo_rsms(scene), second_bounce),
-    }
-    if method == "dir":
-        coverage = cells * F32 if getattr(s, "dir_visibility", "none") == "object" else 0
-        parts["dir: VPLs (delta, blocked, object sets), gather, O's coverage"] = \
-            DIR_VPL_SETS * MAX_VPLS * VPL_FLOATS * F32 + pixels * RGBA32F + coverage
-    if method in VOLUME_METHODS:
-        aw, ah = atlas_pixels(n)
-        parts["injection: texel list and atlas"] = (8 * s.rsm_resolution + 16 + 4 * texels) + 6 * aw * ah * RGBA32F
-    if method in ("dlpv", "dlpv_sm"):
-        fields = 2 if method == "dlpv" and s.propagate_direct else 1
-        # SHVolumes: injected, accumulation and its ping-pong buffers; rgba32f 3D textures per triple
-        delta = 3 * cells * fields * SH_CELL_FIELD + 2 * 3 * cells * RGBA32F
-        lpv_mu = 3 * cells * SH_CELL_FIELD + 3 * cells * RGBA32F
-        opacity = cells * F32 if s.object_occlusion and scene.synthetic else 0
-        parts["volumes: delta, LPV of mu, O's opacity"] = delta + lpv_mu + opacity
-    if method == "dvct":
-        mips = _mip_cells(n)
-        emission = 3 * (3 * cells * SH_CELL_FIELD + 3 * cells * RGBA32F)  # real, delta, object (level 0)
-        extinction = 2 * cells * F32  # real and O, one channel, level 0 (the packs have the mips)
-        packs = (REAL_PACKS + DELTA_PACKS) * mips * RGBA32F  # what the cones read of them, mipmapped
-        parts["dvct: emission and extinction volumes, their packs"] = emission + extinction + packs
-        env_w, env_h = _environment_texels(scene)
-        scale = gather_scale(scene, grid_for(scene))
-        # scale > 1: the reduced-resolution target, and the list of the pixels the upsampling leaves unfilled
-        low = 0 if scale == 1 else (-(-cam.width // scale) * -(-cam.height // scale) * RGBA32F
-                                    + unfilled_list_bytes(pixels))
-        surfel_rsms = 2 * surfel_side ** 2 * RSM_TEXEL if surfels else 0  # the environment's bounce
-        parts["dvct: gather targets, environment"] = pixels * RGBA32F + low + env_w * env_h * 3 * F32 + surfel_rsms
-    return parts
+        # are drawn, or the method's largest set-up target.
+        "the largest temporary target": max(gbuffer, cost.largest_temporary),
+    } | cost.gpu
 
 
-def unfilled_list_bytes(pixels: int) -> int:
-    """dvct's list of the pixels its upsampling leaves to their own cones: room for every pixel."""
-    from .gpu.passes.cone_gather import UNFILLED_HEADER
-
-    return 4 * (UNFILLED_HEADER.size + pixels)
-
-
-def _photo_rsms(scene) -> int:
+def host_arrays(scene, cost: MethodCost | None = None) -> dict[str, int]:
+    cost = method_cost(scene) if cost is None else cost
     s, cam = scene.settings, scene.camera
-    if s.method != "dvct" or getattr(s, "dvct_real_radiance", "model") != "photo":
-        return 0
-    return max(max(cam.width, cam.height) ** 2, s.rsm_resolution ** 2) * RSM_TEXEL
+    return {"GL context and programs": HOST_CONTEXT,
+            "per camera pixel": HOST_PER_PIXEL * cam.width * cam.height,
+            "per volume cell": cost.host_per_cell * s.lpv_resolution ** 3} | cost.host
 
 
-def _environment_texels(scene) -> tuple[int, int]:
-    if getattr(scene, "environment", None) is None:
-        return 1, 1
-    from .scene.environment import PREFILTER_SIZE
-
-    return PREFILTER_SIZE
-
-
-def host_arrays(scene) -> dict[str, int]:
-    s, cam = scene.settings, scene.camera
-    parts = {"GL context and programs": HOST_CONTEXT,
-             "per camera pixel": HOST_PER_PIXEL * cam.width * cam.height,
-             # without a volume, the panels' volume is zeros (RGB float32) and nothing is drawn over it
-             "per volume cell": (HOST_PER_CELL if s.method in VOLUME_METHODS else 3 * F32) * s.lpv_resolution ** 3}
-    if s.method == "dir":
-        parts["dir: texel pools of every light"] = HOST_PER_DIR_TEXEL_LIGHT * s.rsm_resolution ** 2 * light_count(scene)
-    return parts
-
-
-def seconds(scene) -> tuple[float, float, float]:
+def seconds(scene, cost: MethodCost | None = None) -> tuple[float, float, float]:
     """(set-up, one frame, a render's panels and files) in seconds, roughly, on llvmpipe."""
+    cost = method_cost(scene) if cost is None else cost
     s, cam = scene.settings, scene.camera
-    pixels, texels, cells, lights = cam.width * cam.height, s.rsm_resolution ** 2, s.lpv_resolution ** 3, \
-        light_count(scene)
-    volume = s.method in VOLUME_METHODS
-    per_texel = S_PER_TEXEL_LIGHT + (S_PER_INJECTED_TEXEL if volume else 0.0) + \
-        (S_PER_READ_BACK_TEXEL if s.method == "dir" else 0.0)
+    pixels, texels, lights = cam.width * cam.height, s.rsm_resolution ** 2, light_count(scene)
     direct_light = lights * (texels * S_PER_TEXEL_LIGHT + pixels * S_PER_PIXEL_LIGHT)  # every light's maps and shading
+    per_texel = S_PER_TEXEL_LIGHT + cost.per_texel_light_s
     frame = pixels * S_PER_PIXEL + lights * (texels * per_texel + pixels * S_PER_PIXEL_LIGHT)
-    static = S_SET_UP + (lights * texels * S_PER_STATIC_TEXEL if volume else 0.0)
+    static = S_SET_UP + cost.set_up_s
     if scene.render_background:  # the photo: the real scene lit directly, once
         static += direct_light / 2
-    if s.method in ("dlpv", "dlpv_sm"):
-        fields = 2 if s.method == "dlpv" and s.propagate_direct else 1
-        frame += cells * s.propagation_steps * fields * S_PER_CELL_STEP
-        static += cells * s.propagation_steps * S_PER_CELL_STEP
-    gather = 0.0
-    if s.method == "dir":
-        sets = 3 if getattr(s, "dir_visibility", "none") == "object" else 2  # delta, (blocked,) object
-        gather = pixels * sets * s.dir_vpls * S_PER_PIXEL_VPL
-    if s.method == "dvct":
-        from .gpu.lpv import grid_for
-        from .methods.dvct import gather_scale
-
-        gather = pixels / gather_scale(scene, grid_for(scene)) ** 2 * s.dvct_cones * s.lpv_resolution * \
-            S_PER_GATHER_CONE_CELL
-    frame += gather
-    outputs = pixels * S_OUTPUT_PER_PIXEL + (cells * S_OUTPUT_PER_CELL if volume else 0.0)
-    if s.method != "dlpv":  # the delta-only panel relights the real scene: every light's maps, the gather again
-        outputs += direct_light + gather
+    frame += cost.frame_s + cost.gather_s
+    outputs = pixels * S_OUTPUT_PER_PIXEL + cost.outputs_s
+    if cost.delta_panel_relights:  # the delta-only panel relights the real scene: every light's maps, the gather again
+        outputs += direct_light + cost.gather_s
     return static, frame, outputs
 
 
 def estimate(scene) -> Estimate:
-    return Estimate(gpu_objects(scene), host_arrays(scene), *seconds(scene))
+    cost = method_cost(scene)
+    return Estimate(gpu_objects(scene, cost), host_arrays(scene, cost), *seconds(scene, cost))
 
 
 @lru_cache(maxsize=None)
@@ -309,7 +273,7 @@ def available_bytes() -> int | None:
     return None
 
 
-def _size(n: float) -> str:
+def size_text(n: float) -> str:
     for unit, scale in (("GiB", 2 ** 30), ("MiB", 2 ** 20), ("KiB", 2 ** 10)):
         if n >= scale:
             return f"{n / scale:.1f} {unit}"
@@ -329,6 +293,8 @@ def check_fits(scene, ctx=None, available: int | None = None) -> Estimate:
     s, cam = scene.settings, scene.camera
     where = f"{scene.source}: "
     limits = gl_limits(ctx)
+    cost = method_cost(scene)
+    needs = {kind: [n for n in cost.needs if n.limit == kind] for kind in ("2d", "3d", "storage")}
     side = _max_2d(limits)
     if side is not None:
         if max(cam.width, cam.height) > side:
@@ -337,30 +303,32 @@ def check_fits(scene, ctx=None, available: int | None = None) -> Estimate:
         if s.rsm_resolution > side:
             raise InputError(f"{where}settings.rsm_resolution = {s.rsm_resolution}: beyond this GL implementation's "
                              f"largest 2D target, {side} texels ({_which_2d(limits, side)})")
-        if s.method in VOLUME_METHODS and max(atlas_pixels(s.lpv_resolution)) > side:
-            aw, ah = atlas_pixels(s.lpv_resolution)
-            raise InputError(f"{where}settings.lpv_resolution = {s.lpv_resolution}: its injection atlas is {aw}x{ah}, "
-                             f"beyond this GL implementation's largest 2D target, {side} texels")
+        _refuse_beyond(where, needs["2d"], side)
     max_3d = limits.get("GL_MAX_3D_TEXTURE_SIZE")
-    volume_texture = s.method in VOLUME_METHODS or getattr(s, "dir_visibility", "none") == "object"
-    if max_3d and volume_texture and s.lpv_resolution > max_3d:
-        raise InputError(f"{where}settings.lpv_resolution = {s.lpv_resolution}: beyond this GL implementation's "
-                         f"GL_MAX_3D_TEXTURE_SIZE, {int(max_3d)}")
+    if max_3d:
+        _refuse_beyond(where, needs["3d"], int(max_3d))
     block = limits.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE")
     if block:
-        _check_storage_buffers(scene, int(block), where)
-    result = estimate(scene)
+        _refuse_beyond(where, needs["storage"], int(block))
+    result = Estimate(gpu_objects(scene, cost), host_arrays(scene, cost), *seconds(scene, cost))
     available = available_bytes() if available is None else available
     software = any(name in str(limits.get("GL_RENDERER", "")).lower() for name in SOFTWARE_RENDERERS)
     needed = result.host_bytes + (result.gpu_bytes if software else 0)
     if available is not None and needed > available:
         renderer = str(limits.get("GL_RENDERER", "the driver")).split(" (")[0]
-        gpu = f", GPU objects {_size(result.gpu_bytes)} held in host memory by {renderer}" if software else ""
+        gpu = f", GPU objects {size_text(result.gpu_bytes)} held in host memory by {renderer}" if software else ""
         raise InputError(f"{where}camera {cam.width}x{cam.height}, {s.method}, lpv_resolution {s.lpv_resolution}, "
                          f"rsm_resolution {s.rsm_resolution}, {light_count(scene)} light(s) need about "
-                         f"{_size(needed)} (arrays {_size(result.host_bytes)}{gpu}), more than the {_size(available)} "
-                         f"this machine has available (MemAvailable); about {_duration(result.frame_s)} a frame")
+                         f"{size_text(needed)} (arrays {size_text(result.host_bytes)}{gpu}), more than the "
+                         f"{size_text(available)} this machine has available (MemAvailable); about "
+                         f"{_duration(result.frame_s)} a frame")
     return result
+
+
+def _refuse_beyond(where: str, needs: list[GLNeed], limit: int) -> None:
+    for need in needs:
+        if need.amount > limit:
+            raise InputError(where + need.message(limit))
 
 
 _2D_LIMITS = ("GL_MAX_TEXTURE_SIZE", "GL_MAX_RENDERBUFFER_SIZE", "GL_MAX_FRAMEBUFFER_WIDTH",
@@ -383,33 +351,13 @@ def _which_2d(limits: dict, side: int) -> str:
     return ", ".join(k for k, v in _sides_2d(limits).items() if v == side)
 
 
-def _check_storage_buffers(scene, block: int, where: str) -> None:
-    """A storage buffer a shader reads whole must fit one shader storage block."""
-    s = scene.settings
-    texel_list = 4 * s.rsm_resolution ** 2
-    if s.method in VOLUME_METHODS and texel_list > block:
-        raise InputError(f"{where}settings.rsm_resolution = {s.rsm_resolution}: its texel list needs "
-                         f"{_size(texel_list)}, more than this GL implementation's GL_MAX_SHADER_STORAGE_BLOCK_SIZE, "
-                         f"{_size(block)}")
-    if s.method == "dvct":
-        from .gpu.lpv import grid_for
-        from .methods.dvct import gather_scale
+def storage_need(amount: int, what: str, hint: str = "") -> GLNeed:
+    """A storage buffer a shader reads whole, which must fit one shader storage block."""
+    return GLNeed("storage", amount, lambda block: f"{what} needs {size_text(amount)}, more than this GL "
+                  f"implementation's GL_MAX_SHADER_STORAGE_BLOCK_SIZE, {size_text(block)}{hint}")
 
-        unfilled = unfilled_list_bytes(scene.camera.width * scene.camera.height)
-        if gather_scale(scene, grid_for(scene)) > 1 and unfilled > block:
-            raise InputError(f"{where}camera {scene.camera.width}x{scene.camera.height}: dvct's list of the pixels "
-                             f"its upsampling leaves to their own cones needs {_size(unfilled)}, more than this GL "
-                             f"implementation's GL_MAX_SHADER_STORAGE_BLOCK_SIZE, {_size(block)}: a smaller camera, "
-                             "or settings.dvct_gather_scale = 1")
-    if s.method not in VOLUME_METHODS:
-        return
-    fields = 2 if s.method == "dlpv" and s.propagate_direct else 1
-    volume = s.lpv_resolution ** 3 * fields * SH_CELL_FIELD
-    if volume > block:
-        largest = math.ceil((block / (fields * SH_CELL_FIELD)) ** (1.0 / 3.0))
-        while largest ** 3 * fields * SH_CELL_FIELD > block:  # the cube root's rounding
-            largest -= 1
-        raise InputError(f"{where}settings.lpv_resolution = {s.lpv_resolution}: the volume's SH storage buffers need "
-                         f"{_size(volume)} each, more than this GL implementation's GL_MAX_SHADER_STORAGE_BLOCK_SIZE, "
-                         f"{_size(block)}: at most lpv_resolution = {largest} with {s.method}"
-                         f"{' and propagate_direct' if fields == 2 else ''} here")
+
+def volume_texture_need(lpv_resolution: int) -> GLNeed:
+    """The volume's cells as a 3D texture."""
+    return GLNeed("3d", lpv_resolution, lambda edge: f"settings.lpv_resolution = {lpv_resolution}: beyond this GL "
+                  f"implementation's GL_MAX_3D_TEXTURE_SIZE, {edge}")

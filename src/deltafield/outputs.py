@@ -67,9 +67,8 @@ def frame_files(scene: Scene, grid, images: FrameImages, timings: dict) -> dict[
 
 
 def timings_record(renderer: str, settings, stages_ms: dict, extra: dict | None = None) -> dict:
-    from dataclasses import asdict
-
-    record = {"renderer": renderer, "settings": asdict(settings),
+    """``timings.json``: the GL renderer, every setting the method read (by flat key), GPU ms per stage."""
+    record = {"renderer": renderer, "settings": settings.flat(),
               "stages_ms": {k: round(v, 4) for k, v in stages_ms.items()},
               "total_ms": round(sum(stages_ms.values()), 4)}
     if extra:

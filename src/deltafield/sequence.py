@@ -2,30 +2,16 @@
 vertical (world +y) axis through the centre of O's bounding box (the world
 origin without O), and their flicker, against a path-traced orbit if asked.
 
-Frame i is turned by DEGREES * i / (N - 1), so the first frame is the scene as
-given; an environment light turns about +y by the same angle. Every frame is rendered from scratch (same VPL seed, no temporal
-state), so the same frame twice gives the same image. Where the photo is a
-render of the real scene it is re-rendered for each light position
-(``Renderer.set_lights``); a photo file stays as it is. The flicker figure is
-``deltafield.evaluation.metrics.flicker``: mean |delta_{t+1} - delta_t| on real
-pixels over the mean |delta|; with a reference, the change beyond the
-reference's own (the path tracer runs with seed 0 in every frame so that its
-noise largely cancels between frames).
-
-Frames stream: :func:`orbit_frames` yields one frame at a time (with its
-path-traced reference delta when asked, rendered beside it), and
-:class:`FlickerStats` keeps only what the flicker figure needs from the frames
-seen so far (the previous frame's delta on the real pixels and one number per
-frame), so memory does not grow with the frame count beyond a few numbers a
-frame. Its figure is the very same as ``flicker()`` on the full list: the same
-float64 operations in the same order (``tests/test_sequence.py`` checks it
-for equality). :func:`render_sequence` runs the loop, handing each frame to a
-caller's ``on_frame`` (the ``sequence`` command writes it to disk there) and
-keeping the frames in memory only when asked (``keep_frames``).
-
-An interrupted sequence (Ctrl-C, SIGTERM, an error in frame k) has produced
-frames 0..k-1 only; what the ``sequence`` command leaves in its folder then is
-in its docstring.
+Frame i is turned by DEGREES * i / (N - 1), the first frame being the scene as given (an
+environment light turns about +y by the same angle); every frame is rendered from scratch,
+so the same frame twice gives the same image. The flicker figure is
+``deltafield.evaluation.metrics.flicker``. Frames stream: :func:`orbit_frames` yields one
+at a time (with its path-traced reference delta when asked), :class:`FlickerStats` keeps
+only what the figure needs of the frames seen so far (the same float64 operations, in the
+same order, as ``flicker()`` on the full list), and :func:`render_sequence` runs the loop,
+handing each frame to a caller's ``on_frame`` and keeping frames in memory only when asked
+(``keep_frames``). The orbit, the photo per frame and the reference's seed:
+docs/evaluation.md, "Flicker"; what the ``sequence`` command leaves: its docstring.
 """
 
 from __future__ import annotations
@@ -40,7 +26,7 @@ from typing import Callable, Iterable, Iterator
 import numpy as np
 
 from .errors import InputError
-from .methods import STAGES, get_method, open_renderer
+from .methods import STAGES, open_renderer
 from .scene.model import DirectionalLight
 
 
@@ -274,7 +260,7 @@ def render_sequence(scene, degrees: float, frames: int, ctx=None, reference_spp:
     record.update({
         "frames": frames, "orbit_deg": degrees, "pivot_world": [float(c) for c in orbit_pivot(scene)],
         "method": scene.settings.method,
-        "vpls": scene.settings.dir_vpls if "dir_vpls" in get_method(scene.settings.method).settings else None,
+        "vpls": scene.settings.flat().get("dir_vpls"),
         "stages_ms": {s: round(statistics.median(t), 4) for s, t in stage_ms.items()},
         "total_ms": round(statistics.median(totals), 4),
     })

@@ -1,35 +1,17 @@
 """Real light from a light probe: median-cut importance sampling into directional lights.
 
-A probe image (fisheye photo or latlong panorama, see :mod:`.fisheye` for how each pixel
-maps to a world direction and how its solid angle is computed) is cut into K regions of
-roughly equal energy with Debevec's median cut (Debevec 2005, "A median cut algorithm for
-light probe sampling"); each region becomes one :class:`DirectionalLight`:
-
-* energy of a pixel = luminance (Rec. 709: 0.2126 R + 0.7152 G + 0.0722 B) x solid angle;
-* regions are axis-aligned pixel rectangles, shrunk to the pixels that are used. A
-  region is split across its angularly longest side (the widest row / tallest column,
-  in radians, which for latlong is Debevec's cos-latitude-scaled width), at the cut that
-  leaves the two halves' energies closest (first such cut on a tie);
-* K need not be a power of two: the region with the **largest energy** is split next
-  (ties: larger solid angle, then the older region). For K = 2^n this is the classic
-  "split every region n times" when the halves come out equal, and it makes the result
-  for K a refinement of the result for any smaller K: every region of K = 16 is exactly a
-  union of regions of K = 64, so the lights stay put and the energy of every old region
-  is kept when K grows. Regions with no energy at all are split by solid angle, and only
-  after every region that holds light; a region of one pixel is never split (so a probe
-  with fewer used pixels than K gives fewer lights, with a warning);
-* the light's ``irradiance_w_m2`` is the region's sum of L_rgb x dOmega (W/m^2), its
-  ``direction_world`` is minus the region's energy centroid direction (lights travel from
-  the probe region into the scene). The lights' irradiance sums to the probe's total
-  (up to float64 rounding);
-* the lights are listed by the region's mean radiance (luminance, energy / solid angle),
-  highest first: the regions hold about equal energy, so the compact region of a sun or a
-  lamp comes first and light 0 is the dominant source.
-
-Note: one directional light stands for a whole region, so a receiver's cosine factor is
-evaluated at the centroid only. For a region of angular radius a this overestimates
-diffuse irradiance by about a^2/4 (+3.8% at K = 16 on a uniform hemisphere, +0.9% at
-K = 64): a property of median cut, reduced by raising K, not a calibration error.
+A probe image (fisheye photo or latlong panorama; :mod:`.fisheye` maps each pixel to a
+world direction and a solid angle) is cut into K regions of roughly equal energy
+(luminance x solid angle) with Debevec's median cut (Debevec 2005, "A median cut
+algorithm for light probe sampling"); each region becomes one directional light, a
+direction and an irradiance (:class:`ProbeLights`; the scene's lights are made of them on
+the scene's side, :mod:`deltafield.scene.environment`). The region with the largest energy
+is split next, so the result for K refines that for any smaller K. A light's irradiance is
+its region's sum of L_rgb x dOmega (they add up to the probe's total), its direction minus
+the region's energy centroid; lights are listed by mean radiance, highest first (light 0
+is the dominant source). One light stands for a whole region, a bias of median cut that
+raising K reduces. The rules of the cut, the order and the bias measured: docs/probe.md,
+"Median cut".
 """
 
 from __future__ import annotations
@@ -45,7 +27,6 @@ import numpy as np
 
 from ..errors import InputError
 from ..imageio import read_image_linear
-from ..scene.model import DirectionalLight
 from .fisheye import PROBE_MODELS, PixelGeometry, ProbeMapping, make_mapping, pixel_geometry
 
 LUMINANCE_RGB = np.array([0.2126, 0.7152, 0.0722])
@@ -57,9 +38,12 @@ RADIOMETRIC_SUFFIXES = (".hdr", ".pic", ".exr")
 
 @dataclass(frozen=True, eq=False)
 class ProbeLights:
-    """Lights sampled from a probe, with what is needed to explain them."""
+    """K directional lights sampled from a probe, with what is needed to explain them;
+    the lights are listed by mean radiance (luminance), highest first: light 0 is the
+    dominant source."""
 
-    lights: list[DirectionalLight]  # highest mean radiance (luminance) first: light 0 is the dominant source
+    direction_world: np.ndarray  # (K, 3) unit vectors along which each light travels (into the scene)
+    irradiance_w_m2: np.ndarray  # (K, 3) RGB, on a surface perpendicular to the light
     mapping: ProbeMapping
     min_elevation_deg: float
     labels: np.ndarray  # (H, W) int32: index of the light whose region holds the pixel, -1 = ignored
@@ -79,7 +63,8 @@ class ProbeLights:
         """(3,) W/m^2 the lights give a plane facing ``normal_world``: sum E max(0, -d . n)."""
         n = np.asarray(normal_world, dtype=np.float64)
         n = n / np.linalg.norm(n)
-        return sum((lt.irradiance_w_m2 * max(0.0, -float(lt.direction_world @ n)) for lt in self.lights), np.zeros(3))
+        return sum((e * max(0.0, -float(d @ n)) for d, e in zip(self.direction_world, self.irradiance_w_m2)),
+                   np.zeros(3))
 
 
 # -- inputs --------------------------------------------------------------------------------
@@ -199,7 +184,7 @@ def sample_probe(
         )
 
     labels = np.full(omega.shape, -1, dtype=np.int32)
-    out_lights, solid, count = [], [], []
+    directions, irradiances, solid, count = [], [], [], []
     for index, reg in enumerate(regions):
         window = (slice(reg.r0, reg.r1), slice(reg.c0, reg.c1))
         used = omega[window] > 0.0
@@ -215,12 +200,14 @@ def sample_probe(
             centroid = dirs.reshape(-1, 3)[int(np.argmax(weight))]
             norm = float(np.linalg.norm(centroid))
         towards_light = centroid / norm
-        out_lights.append(DirectionalLight(direction_world=-towards_light, irradiance_w_m2=irradiance))
+        directions.append(-towards_light)
+        irradiances.append(irradiance)
         solid.append(float(omega[window].sum()))
         count.append(int(used.sum()))
     total_energy = sum(reg.energy for reg in regions)
     return ProbeLights(
-        lights=out_lights,
+        direction_world=np.array(directions).reshape(-1, 3),
+        irradiance_w_m2=np.array(irradiances).reshape(-1, 3),
         mapping=mapping,
         min_elevation_deg=min_elev,
         labels=labels,
@@ -351,37 +338,6 @@ def sample_probe_file(
     return sample_probe(image, mapping, lights, min_elevation_deg, source), image
 
 
-def lights_from_probe(
-    path: str | Path,
-    model: str = "equidistant",
-    lights: int = DEFAULT_LIGHTS,
-    center: tuple[float, float] | None = None,
-    radius: float | None = None,
-    camera_to_world=None,
-    rotate_deg: float = 0.0,
-    mirror: bool = False,
-    min_elevation_deg: float | None = None,
-    calibration=None,
-) -> list[DirectionalLight]:
-    """Directional lights (highest mean radiance first) importance-sampled from a probe file.
-
-    ``model``: equidistant | equisolid | stereographic | orthographic | opencv | latlong.
-    ``center`` (x, y) and ``radius`` (the 90-degree radius, px) of the image circle
-    default to the image centre and half the shorter side (radial models only).
-    ``camera_to_world``: 3x3 rotation, columns = image x, image y (down), optical axis in
-    the world; default looking straight up (latlong: identity). ``rotate_deg`` turns the
-    probe about world +y (positive: +z towards +x). ``mirror`` reads the image flipped
-    left-right. ``min_elevation_deg``: pixels seeing below it are ignored (default 0 for
-    fisheye models, -90, i.e. keep everything, for latlong). ``calibration``: an OpenCV
-    FileStorage file or a (K, D) pair for the opencv fisheye model.
-    Raises InputError naming the file and field for any bad input.
-    """
-    result, _ = sample_probe_file(
-        path, model, lights, center, radius, camera_to_world, rotate_deg, mirror, min_elevation_deg, calibration
-    )
-    return result.lights
-
-
 # -- pictures ------------------------------------------------------------------------------
 
 
@@ -414,10 +370,10 @@ def draw_regions(image: np.ndarray, result: ProbeLights, target_px: int = 1024) 
     border[1:, :] |= labels[1:, :] != labels[:-1, :]
     picture[border] = (0, 230, 255)
 
-    energies = np.array([float(lt.irradiance_w_m2 @ LUMINANCE_RGB) for lt in result.lights])
+    energies = np.array([float(irradiance @ LUMINANCE_RGB) for irradiance in result.irradiance_w_m2])
     top = float(energies.max()) if energies.size and energies.max() > 0 else 1.0
-    for index, (lt, e) in enumerate(zip(result.lights, energies)):
-        u, v, _ = result.mapping.world_to_pixel(-lt.direction_world)
+    for index, (direction, e) in enumerate(zip(result.direction_world, energies)):
+        u, v, _ = result.mapping.world_to_pixel(-direction)
         x = int(round((float(u) + 0.5) * scale - 0.5))
         y = int(round((float(v) + 0.5) * scale - 0.5))
         radius = int(round(2 + 5 * math.sqrt(max(e, 0.0) / top)))

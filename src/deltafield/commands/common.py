@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 
 from ..errors import InputError
-from ..scene.settings import choices, declarations
+from ..scene.settings import choices, declarations, method_names
 
 
 def parse_bool(text: str) -> bool:
@@ -32,22 +32,21 @@ def flag(setting: str) -> str:
 def add_setting_overrides(parser: argparse.ArgumentParser) -> None:
     """One option per setting (``--lpv-resolution`` for ``lpv_resolution``);
     values are checked by the scene schema (``api.apply_overrides``)."""
-    from ..methods import method_names
-
     group = parser.add_argument_group("setting overrides (docs/scene-format.md)")
-    for field, meta, kind in declarations():
-        default = str(field.default).lower() if isinstance(field.default, bool) else field.default
-        help_text = f"{meta['help']} (default {default})".replace("%", "%%")
-        if field.name == "method":
-            group.add_argument(flag(field.name), choices=method_names(), help=help_text)
-        elif choices(kind):
-            kinds = {type(c) for c in choices(kind)}
+    for d in declarations():
+        default = str(d.default).lower() if isinstance(d.default, bool) else d.default
+        readers = "" if d.methods is None else f"{', '.join(d.methods)}: "
+        help_text = f"{readers}{d.help} (default {default})".replace("%", "%%")
+        if d.methods is None and d.name == "method":
+            group.add_argument(flag(d.flat), choices=method_names(), help=help_text)
+        elif choices(d.kind):
+            kinds = {type(c) for c in choices(d.kind)}
             convert = _number_or_word if len(kinds) > 1 else kinds.pop()
-            group.add_argument(flag(field.name), choices=choices(kind), type=convert, help=help_text)
-        elif kind is bool:
-            group.add_argument(flag(field.name), type=parse_bool, metavar="true|false", help=help_text)
+            group.add_argument(flag(d.flat), choices=choices(d.kind), type=convert, help=help_text)
+        elif d.kind is bool:
+            group.add_argument(flag(d.flat), type=parse_bool, metavar="true|false", help=help_text)
         else:
-            group.add_argument(flag(field.name), type=kind, help=help_text)
+            group.add_argument(flag(d.flat), type=d.kind, help=help_text)
 
 
 def _number_or_word(text: str):
@@ -57,4 +56,4 @@ def _number_or_word(text: str):
 
 def setting_overrides(args: argparse.Namespace) -> dict:
     """{setting: value or None (not given)} of a parser made with add_setting_overrides."""
-    return {field.name: getattr(args, field.name) for field, _, _ in declarations()}
+    return {d.flat: getattr(args, d.flat) for d in declarations()}

@@ -122,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     )
     total = result.total_w_m2
     print(
-        f"{args.probe}: {len(result.lights)} lights, total {total[0]:.4g} {total[1]:.4g} {total[2]:.4g} W/m^2 "
+        f"{args.probe}: {len(result.direction_world)} lights, total {total[0]:.4g} {total[1]:.4g} {total[2]:.4g} W/m^2 "
         f"over {result.solid_angle_total_sr:.4f} sr; wrote {args.out}/lights.json, probe_regions.png"
     )
     return 0
@@ -131,14 +131,15 @@ def run(args: argparse.Namespace) -> int:
 def lights_record(result: ProbeLights, lights_requested: int) -> dict:
     """The JSON of lights.json (less the file names)."""
     entries = []
-    for light, omega, count, radiance, share in zip(result.lights, result.solid_angle_sr, result.pixel_count,
-                                                    result.mean_radiance_w_m2_sr, result.energy_share):
-        towards = -light.direction_world
+    for direction, irradiance, omega, count, radiance, share in zip(
+            result.direction_world, result.irradiance_w_m2, result.solid_angle_sr, result.pixel_count,
+            result.mean_radiance_w_m2_sr, result.energy_share):
+        towards = -direction
         entries.append(
             {
                 "type": "directional",
-                "direction": [float(x) for x in light.direction_world],
-                "irradiance": [float(x) for x in light.irradiance_w_m2],
+                "direction": [float(x) for x in direction],
+                "irradiance": [float(x) for x in irradiance],
                 # Informative, as in SCHEMA.md: where the light comes from.
                 "elevation_deg": math.degrees(math.asin(max(-1.0, min(1.0, float(towards[1]))))),
                 "azimuth_deg_from_+z_toward_+x": math.degrees(math.atan2(float(towards[0]), float(towards[2]))) % 360.0,
@@ -153,7 +154,7 @@ def lights_record(result: ProbeLights, lights_requested: int) -> dict:
         "mapping": result.mapping.describe(),
         "min_elevation_deg": result.min_elevation_deg,
         "lights_requested": int(lights_requested),
-        "lights_made": len(result.lights),
+        "lights_made": len(result.direction_world),
         "method": "median cut (Debevec 2005) on luminance x solid angle; the largest-energy region is split next",
         "order": "by mean_radiance_w_m2_sr (luminance), highest first: light 0 is the dominant source",
         "luminance_rgb_weights": LUMINANCE_RGB.tolist(),

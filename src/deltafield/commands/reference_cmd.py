@@ -1,32 +1,17 @@
 """``deltafield reference SCENE --spp N [--max-depth D] [--seed S] [--background-from-mu] --out DIR``
 
-Path-traces (Mitsuba 3) the real scene alone (mu) and with the synthetic objects
-(rho) with common random numbers, and forms the differential composite exactly as
-the real-time renderer does (see docs/reference.md). Writes, all or nothing, into DIR:
-
-* ``composite.exr`` (linear float RGB) and ``composite.png`` (sRGB 8-bit):
-  ``background + (rho - mu)`` on non-object pixels, ``rho`` on object pixels;
-* ``delta.exr``: composite minus background;
-* ``mask.png``: 255 on pixels of the synthetic objects, else 0;
-* ``mu.exr``, ``rho.exr``: the path-traced images.
-
-SCENE is a validation ``scene.json`` (gt-scene/1; its background is the ``mu`` of the
-``gt.npz`` beside it) or a TOML scene (its background is its photo; with
-``render_real_scene = true``, the path-traced mu).
-``--background-from-mu`` takes the path-traced mu itself as the background, so the
-composite is the path-traced answer the real-time renderer should approach.
-
-``--tile PIXELS`` renders the image in tiles, each with a seed of its own
-(``reference.render.tile_seed``): the reference is then defined tile by tile, so it
-is the same image however the tiles are shared out. ``--ray [ADDRESS]`` renders
-the tiles as Ray tasks (``--ray-chunk`` tiles each, ``docs/cluster.md``), tiles of
-64 px unless ``--tile`` says otherwise: the same files, bit for bit, as ``--tile``
-with the same size in one process. Without either option the image is rendered
-whole (as before, and as the evaluation's cached references are): other random
-numbers, the same statistics. Tiled, each finished tile is kept in
-``DIR/.reference-tiles`` (``reference.tile_store``) until the outputs are written;
-an interrupted run says how many, and ``--resume`` renders only the others: the
-same files as an uninterrupted run.
+Path-traces (Mitsuba 3) the real scene alone (mu) and with the synthetic objects (rho)
+with common random numbers, forms the differential composite exactly as the real-time
+renderer does and writes, all or nothing, into DIR: ``composite.exr``, ``composite.png``,
+``delta.exr``, ``mask.png``, ``mu.exr`` and ``rho.exr``. SCENE is a validation
+``scene.json`` (background: the ``mu`` of its ``gt.npz``) or a TOML scene (its photo, or
+the path-traced mu with ``render_real_scene = true``); ``--background-from-mu`` takes the
+path-traced mu as the background. ``--tile PIXELS`` renders tiles, each with a seed of its
+own (``reference.tiles.tile_seed``); ``--ray [ADDRESS]`` renders them as Ray tasks (64 px
+unless ``--tile`` says otherwise): the same files as ``--tile`` in one process. Tiled, the
+finished tiles are kept in ``DIR/.reference-tiles`` and ``--resume`` renders only the
+others. Without either the image is rendered whole, as the evaluation's cached references
+are. The files and options in full: docs/reference.md, docs/cluster.md.
 """
 
 from __future__ import annotations
@@ -37,10 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cluster import JobProgress, Task, add_ray_arguments, check_ray_arguments, connect_args, flatten, run_tasks
+from ..cluster import JobProgress, Task, flatten, run_tasks
 from ..errors import InputError
 from ..imageio import write_files_atomically
 from ..reference.mitsuba_scene import DEFAULT_MAX_DEPTH
+from .cluster_args import add_ray_arguments, check_ray_arguments, connect_args
 from .common import check_max_depth
 
 

@@ -1,43 +1,16 @@
 """``deltafield sequence SCENE --orbit-light DEGREES --frames N --out DIR [--method M] [...]``
 
-Renders N frames while every light orbits O (``deltafield.sequence``) and
-streams them into DIR as they are made, so memory stays flat however long the
-sequence:
-
-* ``frame_000.png`` ... : the composites (sRGB), each written whole (under a
-  temporary name, then renamed) as soon as it is rendered; three digits up to
-  1000 frames, more beyond (``frame_0000.png`` ... for 1000 to 10000 frames);
-* ``flicker.json``, written last, only when every frame is done: the flicker
-  figure, the per-step changes, the method, settings and the median per-stage
-  milliseconds. With ``--reference-spp N`` every frame is also path traced
-  (Mitsuba 3, the same orbit, ``--reference-max-depth``, default 3) and
-  ``flicker`` is the change beyond the reference's own;
-  ``flicker_no_reference`` keeps the plain figure.
-
-Bad input (the scene, the arguments, a renderer that cannot be set up) is
-found before anything is written: DIR is left as it was. Interrupted (Ctrl-C,
-SIGTERM) or stopped by an error in frame k, the run leaves frames 0..k-1, each
-complete, no temporaries and no ``flicker.json`` (a ``flicker.json`` of an
-earlier run is removed before the first frame is written, so the file is there
-only when it describes the frames beside it), and says so in one line (exit
-130 when interrupted, 2 on an error). Run the command again to finish: frames
-are deterministic, so the rerun writes the same images. Files of other names
-in DIR (frames of an earlier, longer run among them) are left as they are.
-
-SCENE is a TOML scene or a validation ``scene.json`` (background: its gt.npz mu).
-
-With ``--ray [ADDRESS]`` the frames are rendered by a Ray cluster
-(``deltafield.cluster``, ``docs/cluster.md``): a local instance of
-``--ray-workers`` workers without an ADDRESS, the cluster at ADDRESS with one
-(``auto``, ``ray://host:port``), in tasks of ``--ray-chunk`` consecutive
-frames. The driver writes the frames and flicker.json itself, in frame order,
-so DIR is the same as a single-process run's (flicker.json's milliseconds
-aside). ``--resume`` (with ``--ray``) renders only the frames not already
-complete in DIR; flicker.json needs every frame's delta, so it is written only
-when this run rendered every frame: a resumed run that skipped frames leaves
-none and says so (run without ``--resume`` for the figure). Without Ray
-installed, ``--ray`` is one line naming the extra to install, and DIR is left
-as it was.
+Renders N frames while every light orbits O (``deltafield.sequence``) and streams them into
+DIR as they are made, so memory stays flat: ``frame_000.png`` ... (sRGB, each written whole
+under a temporary name, then renamed) and, only when every frame is done, ``flicker.json``
+(the flicker figure; with ``--reference-spp N`` against a path-traced orbit). SCENE is a
+TOML scene or a validation ``scene.json`` (background: its gt.npz mu). Bad input is found
+before anything is written. Interrupted or stopped by an error in frame k, the run leaves
+frames 0..k-1, each complete, and no ``flicker.json`` (an earlier one is removed before the
+first frame), and says so in one line; frames are deterministic, so running it again writes
+the same images. ``--ray [ADDRESS]`` renders the frames on a Ray cluster, written here in
+frame order (the same folder); ``--resume`` renders only the frames missing. The folder in
+full: docs/design.md, "Library and commands"; ``--ray`` and ``--resume``: docs/cluster.md.
 """
 
 from __future__ import annotations
@@ -45,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import asdict
 from contextlib import closing
 from pathlib import Path
 
@@ -55,8 +27,8 @@ from ..imageio import encode_png, srgb8, write_files_atomically
 from ..progress import Progress
 from ..scene.loader import load_scene
 from ..sequence import check_sequence_args, frame_name, render_sequence
-from ..cluster import (JobProgress, add_ray_arguments, check_ray_arguments, cluster_frames, complete_png,
-                       connect_args)
+from ..cluster import JobProgress, cluster_frames
+from .cluster_args import add_ray_arguments, check_ray_arguments, complete_png, connect_args
 from .common import add_setting_overrides, check_max_depth, setting_overrides
 
 HELP = "frames with the light orbiting O, and their flicker"
@@ -170,7 +142,7 @@ def _render(args: argparse.Namespace, scene, indices: list[int], source, progres
               f"flicker.json (it needs every frame rendered in one run: run without --resume); wrote {args.out}")
         return 0
     record = result["record"]
-    record["settings"] = asdict(scene.settings)
+    record["settings"] = scene.settings.flat()
     record["frame_files"] = [frame_name(0, args.frames), frame_name(args.frames - 1, args.frames)]
     write_files_atomically(args.out, {"flicker.json": (json.dumps(record, indent=2) + "\n").encode()})
     against = " against the reference" if record["against_reference"] else ""

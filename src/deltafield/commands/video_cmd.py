@@ -1,31 +1,15 @@
 """``deltafield video INPUT --scene SCENE --out DIR [--smoothing F] [--hold-frames N] [...]``
 
-Composites the scene's O into every frame of a recorded clip (``deltafield.footage``,
-docs/footage.md): INPUT is a video file (anything FFmpeg decodes, through PyAV) or a
-folder of images (frames in the order of their names). Per frame the marker pose is
-tracked as ``camera.from_marker`` does, smoothed over time, held for a few frames
-when the marker is lost, then O is dropped (one log line per run of lost frames).
-
-Writes into DIR:
-
-* ``frames/frame_00000.png`` ...: the composites (sRGB), streamed, each whole;
-* ``video.mp4``: the same frames, H.264 (MPEG-4 Part 2 where this PyAV has no H.264
-  encoder, said in a line), at the clip's frame rate; encoded under a temporary name
-  and renamed at the end, so it is whole or absent;
-* ``poses.json``, last: per frame tracked / held / lost, the tracked and the smoothed
-  pose, the reprojection error, O's centroid; the jitter before and after smoothing.
-
-Bad input (the scene, the clip: not decodable, an empty folder, an unreadable image,
-frames of mixed sizes or not the camera's size) is found by the first pass, before
-anything is written.
-
-With ``--ray [ADDRESS]`` (docs/cluster.md) the tracking and smoothing stay here
-(they need the whole clip); the frames are rendered by Ray tasks of ``--ray-chunk``
-frames, decoded here and sent with their task, and written here in frame order:
-the same files as a single-process run (poses.json's timing aside).
-``--resume`` (with ``--ray``) renders only the frames not complete in
-``frames/``; video.mp4 reads those from there, and poses.json has no centroid
-(null) for them.
+Composites the scene's O into every frame of a recorded clip (``deltafield.footage``):
+INPUT is a video file (anything FFmpeg decodes, through PyAV) or a folder of images
+(frames in the order of their names). Per frame the marker pose is tracked as
+``camera.from_marker`` does, smoothed over time, held for a few frames when the marker is
+lost, then O is dropped (one log line per run of lost frames). Writes into DIR
+``frames/frame_00000.png`` ... (streamed, each whole), ``video.mp4`` (whole or absent) and,
+last, ``poses.json``. Bad input is found by a first pass, before anything is written.
+With ``--ray [ADDRESS]`` the tracking and smoothing stay here and Ray tasks render the
+frames, written here in frame order: the same files; ``--resume`` renders only the frames
+not complete in ``frames/``. In full: docs/footage.md (``--ray``: docs/cluster.md).
 """
 
 from __future__ import annotations
@@ -34,15 +18,14 @@ import argparse
 import sys
 import time
 from contextlib import ExitStack
-from dataclasses import asdict
 from pathlib import Path
 
 from .. import api, footage
-from ..cluster import (JobProgress, add_ray_arguments, check_ray_arguments, complete_png, connect_args, flatten,
-                       range_tasks, run_tasks)
+from ..cluster import JobProgress, flatten, range_tasks, run_tasks
 from ..errors import InputError
 from ..progress import Progress
 from ..scene.loader import load_scene
+from .cluster_args import add_ray_arguments, check_ray_arguments, complete_png, connect_args
 from .common import add_setting_overrides, setting_overrides
 
 HELP = "O composited into every frame of a clip with the marker (video file or image folder)"
@@ -143,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
                 raise
             raise InputError(f"{exc}; {_done_so_far(written, len(plans), out)}") from None
     record.update(footage.summary(tracks, plans, scene, marker, size_m, args.smoothing, args.hold_frames))
-    record["settings"] = asdict(scene.settings)
+    record["settings"] = scene.settings.flat()
     record["timing"]["tracking_frames_per_s"] = round(frames / tracking_s, 4) if tracking_s > 0 else None
     footage.write_poses(out, record)
     raw, smoothed = record["jitter"]["tracked"]["px"], record["jitter"]["smoothed"]["px"]

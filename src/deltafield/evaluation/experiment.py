@@ -1,21 +1,17 @@
 """One scene's evaluation (docs/evaluation.md): every method at the settings
 of a :class:`Plan` against the scene's path-traced references.
 
-* methods: dr; dir at ``dir_vpls`` VPLs and at the VPL count whose frame time
-  equals dlpv's (``lpv``^3 / ``steps``; once with dir's whole frame time, once
-  with its GPU part only); dlpv at ``lpv_resolutions`` x ``propagation_steps``,
-  with O's occlusion of the delta (the tree's default) and without it (the
-  paper's propagation); dlpv_sm at ``lpv``^3 / ``steps``, both ways; dlpv and
-  dlpv_sm with ``blocked_bounce`` at ``blocked_steps``;
-* scores: :func:`deltafield.evaluation.metrics.compare`, plus the error of the
-  indirect part alone (method delta - dr delta against ref depth-3 - depth-2);
-* dvct at its defaults and at the sweep of ``Plan.dvct`` (cones, gather
-  resolution, volume size and resolution, O's opacity);
-* flicker: lights orbiting ``flicker_degrees`` in ``flicker_frames`` frames;
-* the delta budget: direct, the bounce O removes or blocks, O's own bounce.
-
-The result is a dict ready for results.json (:mod:`.report`) but for the keys
-starting with ``_`` (the images the figures, :mod:`.figures`, draw).
+* methods: dr; dir at ``dir_vpls`` VPLs and at the VPL count whose frame time equals
+  dlpv's (``lpv``^3 / ``steps``; once with dir's whole frame time, once its GPU part);
+  dlpv at ``lpv_resolutions`` x ``propagation_steps``, with O's occlusion of the delta (the
+  default) and without (the paper's); dlpv_sm at ``lpv``^3 / ``steps``, both ways; dlpv and
+  dlpv_sm with ``blocked_bounce`` at ``blocked_steps``; dvct at its defaults and at the
+  sweep of ``Plan.dvct`` (cones, gather resolution, volume size and resolution, O's opacity);
+* scores: :func:`deltafield.evaluation.metrics.compare`, plus the error of the indirect
+  part alone (method delta - dr delta against ref depth-3 - depth-2);
+* flicker (lights orbiting ``flicker_degrees`` in ``flicker_frames`` frames) and the delta
+  budget (direct, the bounce O removes or blocks, O's own bounce).
+The result: a dict for results.json (:mod:`.report`); its ``_`` keys hold what :mod:`.figures` draws.
 """
 
 from __future__ import annotations

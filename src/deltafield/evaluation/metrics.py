@@ -1,29 +1,15 @@
 """Scores of a differential render against a reference (``deltafield compare``)
 and the flicker of a sequence (``deltafield sequence``).
 
-All images are linear float (H, W, 3); masks bool (H, W), True on O's pixels.
-"Real" pixels are those outside the **reference's** mask. Definitions:
-
-* ``relative_delta_error`` = sum |cand delta - ref delta| / sum |ref delta| over
-  real pixels and the 3 channels: 0 is perfect, 1 is no better than adding
-  nothing (leaving the photo untouched).
-* ``shadow_agreement``: of the real pixels the reference darkens by more than
-  5% of the background (mean over RGB: ref delta < -0.05 background), the
-  share the candidate darkens by more than 5% too. ``bleeding_agreement``: the
-  same for brightening (delta > +0.05 background). The background is the
-  reference's (its composite minus its delta). ``None`` where the reference
-  has no such pixel.
-* ``psnr_all_db`` / ``psnr_object_db``: PSNR of the candidate's composite
-  against the reference's, over all pixels / over the reference's O pixels,
-  on the displayed values: sRGB-encoded, clipped to [0, 1], peak 1 (no
-  quantisation).
-* ``flicker`` (sequences): mean over frame pairs of the mean
-  |delta_{t+1} - delta_t| on real pixels, divided by the mean |delta| over all
-  frames and real pixels. With a reference sequence (the same motion, path
-  traced) the change the reference shows is subtracted first,
-  |(delta_{t+1} - delta_t) - (ref_{t+1} - ref_t)|, and the divisor is the
-  reference's mean |delta|: what is left is change the truth does not have
-  (a shadow that moves as it should costs nothing).
+All images are linear float (H, W, 3); masks bool (H, W), True on O's pixels. "Real"
+pixels are those outside the **reference's** mask. ``relative_delta_error``: sum |cand
+delta - ref delta| / sum |ref delta| over the real pixels and channels (0 is perfect, 1 no
+better than leaving the photo untouched); ``shadow_agreement`` / ``bleeding_agreement``:
+of the real pixels the reference darkens / brightens by more than 5% of the background,
+the share the candidate does too; ``psnr_all_db`` / ``psnr_object_db``: PSNR of the
+composites on displayed values; ``flicker``: the mean frame-to-frame change of the delta
+on real pixels over its mean size, with a reference sequence only the change the
+reference does not have. The definitions in full: docs/evaluation.md, "The protocol".
 """
 
 from __future__ import annotations

@@ -36,7 +36,7 @@ def configured(scene, method: str, *, lpv: int = LPV_RESOLUTION, rsm: int = RSM_
     other setting by its name (``dvct_cones=9``)."""
     overrides = {"method": method, "lpv_resolution": lpv, "rsm_resolution": rsm, "propagation_steps": steps,
                  "object_occlusion": occlusion, "blocked_bounce": blocked, "dir_vpls": vpls, **settings}
-    own = get_method(method).settings
+    own = get_method(method).setting_names
     for name, default in VOLUME_DEFAULTS.items():
         if name in own and overrides[name] is None:
             overrides[name] = default

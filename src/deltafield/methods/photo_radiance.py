@@ -96,9 +96,9 @@ def _depth_and_cos(pos_world, normal, world_to_camera):
 
 
 @contextmanager
-def photo_rsm(renderer, view: CameraView):
-    """The photo's VPLs as a square RSM (one texel per real pixel, in row order),
-    released after the block."""
+def photo_rsm(rsm_pass, view: CameraView):
+    """The photo's VPLs as a square RSM made by ``rsm_pass`` (one texel per real
+    pixel, in row order), released after the block."""
     h, w = view.real.shape
     side = max(w, h)
     real = view.real.ravel()
@@ -108,7 +108,7 @@ def photo_rsm(renderer, view: CameraView):
     layers["pos_id"][: h * w][real] = view.pos_id.reshape(-1, 4)[real]
     layers["normal"][: h * w, :3][real] = view.normal.reshape(-1, 3)[real]
     layers["flux"][: h * w, :3][real] = flux.reshape(-1, 3)[real]
-    targets = renderer.rsm_pass.make_targets(side, "dvct.photo")
+    targets = rsm_pass.make_targets(side, "dvct.photo")
     try:
         for name, data in layers.items():
             getattr(targets, name).write(np.ascontiguousarray(data).tobytes())

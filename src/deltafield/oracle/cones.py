@@ -1,112 +1,32 @@
-"""NumPy oracle of delta cone tracing (``methods/dvct.py``, ``cone_gather.frag.glsl``).
+"""NumPy oracle of delta cone tracing (``methods/dvct``, ``cone_gather.frag.glsl``).
 
-Volumes on the LPV grid (N^3 cells of edge s), each with a mip chain of
-2x2x2 box averages (level L+1 cell (i, j, k) averages level L's cells 2i..2i+1,
-clamped to the level's edge):
-
-* extinction sigma (1/m): a cell of opacity alpha (``gpu/occlusion.py``: the
-  share of its cross-section a surface covers, averaged over directions) has
-  sigma = -ln(1 - alpha) / s, so the transmittance through it is 1 - alpha.
-  Averaging extinction keeps a plane's optical depth at every level (a wall
-  seen through a coarse cell still blocks what it blocks through fine ones).
-  (A directional opacity, a floor blocking only what crosses it, measured
-  worse: trilinear filtering spreads an opaque floor into the cells where its
-  own receivers' cones start and its own VPLs sit; docs/evaluation.md);
-* emission: the SH coefficients c (RGB x 4) of the intensity of the light a
-  cell's surfaces send out (VPLs, Phi/pi clamped_cos(n), as the LPV injects
-  them), read as one clamped-cosine lobe (:func:`lobe_intensity`); intensity
-  over s^3 is a density, whose line integral along a cone is the cone's
-  radiance (a cell of intensity I seen across its footprint D^2 gives I / D^2).
-
-A cone from x along d with solid angle Omega has the footprint D(t) = t
-sqrt(Omega) at distance t (D^2 = Omega t^2: its cross-section). It is sampled
-at the whole mip level nearest D (:func:`cone_level`: lod = round(log2(D / s)),
-at least 0) and advances by that level's cell, s 2^lod, each step, so a step
-is as long as the cells it reads are wide: a thin wall's optical depth and a
-cell's emission count once at every level. (Between levels, lod = log2(D / s)
-and steps of D, the errors were 0.189 / 0.339 / 0.237 / 0.300 on the demo and
-the three examples against 0.198 / 0.300 / 0.232 / 0.278 so, and the gather
-took 80 ms against 55 at 640 x 480 on llvmpipe, which then samples one level
-instead of two; docs/radiometry.md.) Along it
-
-    L += T_O * I(c(p), -d) / s^3 * dt,   T_real *= exp(-sigma_real(p) dt),
-    T_O *= 1 - coverage_O(p)  (or exp(-sigma_O(p) dt), dvct_object_opacity),
-
-starting ``start_cells`` cells from x (or, from a receiver outside the volume,
-where the cone enters it: :func:`box_entry`) and ending where the cone leaves the
-volume or T_real < T_MIN: at the first real surface, whose emission counts in
-full. (O's own emission is read nearer, at 1, 2, ... cells short of the start,
-one level-0 cell a step: the start keeps a receiver from reading its own
-surface, which O's cells never are, and the near side of O's bounce is the
-strongest, at its foot.) The real extinction does not dim the real emission before it, because a
-voxelized surface's emission and its extinction share cells and the filtering
-puts the extinction in front: at coarse levels a sample a footprint before a
-wall, or one beside the receiver's own floor, already reads the surface's
-extinction. Dimmed, the cones read 0.45 of the one-bounce irradiance of mu's
-VPLs (summed point to point, 40 receivers inside the bunny corner's volume);
-undimmed, 1.00 (docs/radiometry.md). What this gives up: a partly open real
-occluder (T_real above T_MIN) lets the light behind it through in full; O's
-cells still dim it, so the delta keeps O's blocking. The environment at the
-cone's end is dimmed by T_real * T_O. Each cone is marched once for rho (the real scene's
-emission plus the delta's, extinction of the real scene and O) and mu (the
-real scene alone) together; the delta is their difference, exactly zero where
-the cone meets neither O's cells nor the delta's emission. A receiver with normal n gathers E = sum_k w_k L_k over
-a fixed cone set whose weights w_k = pi cos(theta_k) / sum_j cos(theta_j)
-make a uniform sky of radiance L give E = pi L exactly.
+Volumes on the LPV grid (N^3 cells of edge s), each with a mip chain of 2x2x2 box
+averages (level L+1 cell (i, j, k) averages level L's cells 2i..2i+1, clamped to the
+level's edge): the extinction sigma = -ln(1 - alpha) / s of a cell's opacity alpha, and
+the emission, SH coefficients (RGB x 4) of the intensity a cell's surfaces send out, read
+as one clamped-cosine lobe (:func:`lobe_intensity`). A cone of solid angle Omega has the
+footprint D = t sqrt(Omega) at distance t; it reads the whole mip level nearest D
+(:func:`cone_level`), advances by that level's cell, from ``start_cells`` off the receiver
+(or where it enters the volume: :func:`box_entry`) until T_real < T_MIN or the volume's
+edge, and is marched once for rho and mu together: the delta is their difference. A
+receiver gathers E = sum_k w_k L_k, a uniform sky giving E = pi L exactly (the cone set,
+extinction and coverage are the renderer's, ``gpu/cones.py``). The march, why it is so and
+what was measured: docs/radiometry.md, "Delta cone tracing (`dvct`)".
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+# The cone set and what the volumes hold of an opacity, as the renderer makes them (gpu/cones.py).
+from ..gpu.cones import CONE_COUNTS, OBJECT_CELL_OPTICAL_DEPTH, cone_set, coverage, extinction  # noqa: F401
 from . import sh
 
 # Cones stop when this little light gets through.
 T_MIN = 0.01
-# A cell fully covered (alpha 1) would have infinite extinction: cap the optical depth of one cell.
-MAX_CELL_OPTICAL_DEPTH = 8.0
-# O's cells (filled inside) read as extinction: a cone whose footprint O only partly
-# covers averages O's extinction over it, so an opaque cell's full depth would
-# close the whole footprint and fatten O's shadow by half a footprint. Measured on
-# an opaque disc above a receiver under a uniform sky (tests/test_dvct.py), the
-# blocked irradiance against pi L sin^2(a): depth 8 gives 1.3-2.2x, 3 gives
-# 1.07-1.38x, 2 gives 1.02-1.29x, 1.5 gives 0.91-1.22x; a solid O crosses several
-# cells, so 2 still leaves under 2 % through 2 cells.
-OBJECT_CELL_OPTICAL_DEPTH = 2.0
-CONE_COUNTS = (6, 9, 16, 32, 64)
 # A cone from a receiver outside the volume starts this far (cells) past where it
 # enters, so that its first sample is inside.
 ENTRY_CELLS = 1e-3
-
-
-def cone_set(count: int) -> tuple[np.ndarray, np.ndarray, float]:
-    """(directions (K, 3) about +z, weights (K,), solid angle of each cone).
-
-    Directions: a spherical Fibonacci set on the hemisphere, equal solid
-    angles 2 pi / K (so the cones tile it), deterministic.
-    """
-    if count not in CONE_COUNTS:
-        raise ValueError(f"cone count must be one of {CONE_COUNTS}, got {count}")
-    k = np.arange(count) + 0.5
-    cos_theta = 1.0 - k / count  # uniform in cos: equal solid angle bands
-    phi = k * np.pi * (3.0 - np.sqrt(5.0))
-    sin_theta = np.sqrt(1.0 - cos_theta ** 2)
-    dirs = np.stack([sin_theta * np.cos(phi), sin_theta * np.sin(phi), cos_theta], axis=1)
-    weights = np.pi * cos_theta / cos_theta.sum()
-    return dirs, weights, 2.0 * np.pi / count
-
-
-def extinction(alpha: np.ndarray, cell_size_m: float, max_depth: float = MAX_CELL_OPTICAL_DEPTH) -> np.ndarray:
-    """sigma (1/m) of cells of opacity ``alpha``, one cell's optical depth at most ``max_depth``."""
-    depth = -np.log(np.maximum(1.0 - np.asarray(alpha, dtype=np.float64), np.exp(-max_depth)))
-    return depth / cell_size_m
-
-
-def coverage(alpha: np.ndarray) -> np.ndarray:
-    """O's cells read by coverage (``dvct_object_opacity = "coverage"``): the
-    share of a footprint O closes, capped as the extinction's optical depth is;
-    a cone step at any level lets 1 - coverage (the level's mean) through."""
-    return np.minimum(np.asarray(alpha, dtype=np.float64), 1.0 - np.exp(-MAX_CELL_OPTICAL_DEPTH))
 
 
 def environment_lookup(texture: np.ndarray | None, d: np.ndarray) -> np.ndarray:

@@ -88,7 +88,7 @@ def inject_rsm_pair(res, origin_world, cell_size_m, rho: dict, mu: dict, setting
         vpl = sh.vpl_coeffs(rsm["flux"][idx], n)
         inject(all_, vpl_pos, vpl, origin_world, s, sign)
         inject(ind, vpl_pos, vpl, origin_world, s, sign)
-        if not delta_mode or sign < 0 or settings.direct_injection == "two_step":
+        if not delta_mode or sign < 0 or settings.direct_rho_term:
             direct_pos = rsm["pos"][idx] + n * settings.lookup_offset_cells * s
             inject(all_, direct_pos, sh.arriving_coeffs(rsm["flux_in"][idx], n), origin_world, s, sign)
     return all_, ind

@@ -1,114 +1,27 @@
-"""Two-band real spherical harmonics, the one place their convention is defined.
+"""NumPy reference of what the passes do with two-band SH: evaluation, a VPL's
+and arriving light's coefficients, a receiver's irradiance.
 
-Basis (order of the vec4 every pass stores), all with a positive sign (no
-Condon-Shortley phase):
+The basis, its sign convention, the clamped-cosine lobes and the propagation's
+transfer matrices are defined once, in ``gpu/sh.py`` (the renderer's), and
+imported here: a function is ``f(w) = sum_i c_i Y_i(w)``; an LPV cell holds, per
+RGB channel, the SH coefficients of the *intensity* (W/sr) of the light passing
+through it, as a function of the direction ``w`` in which that light travels.
 
-    Y0 = 1 / (2 sqrt(pi))
-    Yx = sqrt(3 / (4 pi)) * x,  Yy = sqrt(3 / (4 pi)) * y,  Yz = sqrt(3 / (4 pi)) * z
-
-A function is ``f(w) = sum_i c_i Y_i(w)``. An LPV cell holds, per RGB channel,
-the SH coefficients of the *intensity* (W/sr) of the light passing through it,
-as a function of the direction ``w`` in which that light travels.
-
-`common/sh.glsl` mirrors this file; `tests/test_oracle.py` checks both agree.
+`common/sh.glsl` mirrors them; `tests/test_oracle.py` and `tests/test_gpu.py`
+check both agree.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-Y0 = 0.5 / np.sqrt(np.pi)
-Y1 = np.sqrt(3.0 / (4.0 * np.pi))
-
-# Zonal coefficients of the clamped cosine max(0, n . w): band 0 and band 1.
-CLAMPED_COS_0 = np.sqrt(np.pi) / 2.0
-CLAMPED_COS_1 = np.sqrt(np.pi / 3.0)
-
-
-def basis(w: np.ndarray) -> np.ndarray:
-    """SH basis evaluated at unit directions ``w`` (..., 3) -> (..., 4)."""
-    w = np.asarray(w, dtype=np.float64)
-    out = np.empty(w.shape[:-1] + (4,))
-    out[..., 0] = Y0
-    out[..., 1:] = Y1 * w
-    return out
-
-
-def clamped_cos(n: np.ndarray) -> np.ndarray:
-    """Coefficients of max(0, n . w) for unit ``n`` (..., 3) -> (..., 4)."""
-    n = np.asarray(n, dtype=np.float64)
-    out = np.empty(n.shape[:-1] + (4,))
-    out[..., 0] = CLAMPED_COS_0
-    out[..., 1:] = CLAMPED_COS_1 * n
-    return out
+# The convention and the transfer matrices the renderer uses, shared (gpu/sh.py).
+from ..gpu.sh import (AXES, CLAMPED_COS_1, basis, clamped_cos, propagation_faces,  # noqa: F401
+                      propagation_matrices)
 
 
 def evaluate(coeffs: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.sum(np.asarray(coeffs) * basis(w), axis=-1)
-
-
-def rect_solid_angle(corner_vectors: np.ndarray) -> float:
-    """Solid angle of a planar quad (4 corners, in order) seen from the origin.
-
-    Sum of the two triangles' solid angles (Van Oosterom & Strackee).
-    """
-    total = 0.0
-    for tri in ((0, 1, 2), (0, 2, 3)):
-        a, b, c = (corner_vectors[i] for i in tri)
-        la, lb, lc = (np.linalg.norm(v) for v in (a, b, c))
-        num = abs(np.dot(a, np.cross(b, c)))
-        den = la * lb * lc + np.dot(a, b) * lc + np.dot(a, c) * lb + np.dot(b, c) * la
-        total += 2.0 * np.arctan2(num, den)
-    return total
-
-
-AXES = np.array(
-    [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.float64
-)
-
-
-def _face_corners(normal: np.ndarray) -> np.ndarray:
-    """Corners of the unit cell's face with outward ``normal``, cell centred at 0."""
-    axis = int(np.argmax(np.abs(normal)))
-    u_axis, v_axis = [a for a in range(3) if a != axis]
-    corners = []
-    for su, sv in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
-        p = 0.5 * normal.copy()
-        p[u_axis] = 0.5 * su
-        p[v_axis] = 0.5 * sv
-        corners.append(p)
-    return np.array(corners)
-
-
-def propagation_faces(direction: np.ndarray):
-    """The 5 faces of the cell at ``direction`` that do not touch the source at 0.
-
-    Yields (outward face normal, unit direction from the source centre to the
-    face centre, solid angle of the face seen from the source centre), all in
-    units of cells.
-    """
-    for normal in AXES:
-        if np.dot(normal, direction) < -0.5:
-            continue  # the face shared with the source
-        centre = direction + 0.5 * normal
-        corners = _face_corners(normal) + direction
-        yield normal, centre / np.linalg.norm(centre), rect_solid_angle(corners)
-
-
-def propagation_matrices() -> np.ndarray:
-    """One 4x4 transfer matrix per axis direction (6, 4, 4).
-
-    ``dest += M[d] @ src`` for the cell one step along ``AXES[d]`` from ``src``:
-    the flux through each face is the source's intensity towards the face centre
-    times the face's solid angle, re-emitted from the destination's centre as a
-    clamped-cosine lobe facing out through the face (Kaplanyan & Dachsbacher
-    2010). Without clamping the step is linear, so the faces fold into M.
-    """
-    mats = np.zeros((6, 4, 4))
-    for d, direction in enumerate(AXES):
-        for normal, w_face, solid_angle in propagation_faces(direction):
-            mats[d] += (solid_angle / np.pi) * np.outer(clamped_cos(normal), basis(w_face))
-    return mats
 
 
 def vpl_coeffs(flux: np.ndarray, normal: np.ndarray) -> np.ndarray:

@@ -1,16 +1,13 @@
 """Translate a :class:`~deltafield.scene.model.Scene` into a Mitsuba 3 scene dictionary.
 
-The path-traced reference is built from the very Scene object the real-time
-renderer draws, so the two can never describe different scenes. Everything here
-follows ``shared/validation/SCHEMA.md`` ("Ground-truth rendering definition"):
-
-* camera: OpenCV pinhole, pixel (i, j) centred at (u, v) = (i, j), box filter over
-  the pixel's square;
-* surfaces: two-sided Lambertian (``twosided`` + ``diffuse``), flat face normals;
-* lights: ``directional`` (irradiance, travel direction), ``spot`` (intensity,
-  linear-in-angle falloff), a 180 degree spot becomes Mitsuba's ``point``;
-* integrator: ``path`` with ``max_depth`` (default 3: camera ray, direct light and
-  one diffuse bounce) and ``hide_emitters``.
+The path-traced reference is built from the very Scene object the real-time renderer
+draws, so the two can never describe different scenes. Everything here follows
+``shared/validation/SCHEMA.md`` ("Ground-truth rendering definition"): an OpenCV pinhole
+camera with a box filter over each pixel's square; two-sided Lambertian surfaces with
+flat face normals; ``directional``, ``spot`` and (for a 180 degree spot) ``point``
+lights; the ``path`` integrator with ``max_depth`` (default 3: camera ray, direct light
+and one diffuse bounce) and ``hide_emitters``. Each in full: docs/reference.md, "What is
+rendered".
 
 A Mitsuba variant must be set before calling :func:`mitsuba_scene_dict` (meshes are
 built as Mitsuba objects); :func:`deltafield.reference.render.select_variant` does it.

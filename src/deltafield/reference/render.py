@@ -1,19 +1,18 @@
-"""Path-traced mu, rho and object mask of a Scene, and their differential composite.
+"""Path-traced mu, rho and object mask of a Scene, whole or tile by tile.
 
 mu (real objects only) and rho (real + synthetic) are rendered with the same sampler
 seed and pass layout (common random numbers, SCHEMA.md), so ``rho - mu`` is exactly 0
 where no light path touches a synthetic object and the delta carries little noise.
+The images and their differential composite are :mod:`.images`, the tiles :mod:`.tiles`.
 """
 
 from __future__ import annotations
 
 import glob
-import hashlib
 import os
 import re
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator
 
@@ -21,7 +20,10 @@ import numpy as np
 
 from ..errors import InputError
 from ..scene.model import Scene
+# Re-exported: imported from here (commands/reference_cmd.py, the tests).
+from .images import REFERENCE_FILES, ReferenceRender, differential_composite, reference_files  # noqa: F401
 from .mitsuba_scene import DEFAULT_MAX_DEPTH, is_synthetic_shape_id, mitsuba_scene_dict, sensor_dict
+from .tiles import Tile, TileRender, image_tiles, tile_seed
 
 PREFERRED_VARIANT = "llvm_ad_rgb"
 FALLBACK_VARIANT = "scalar_rgb"
@@ -52,21 +54,6 @@ _LLVM_DIRS = (
 _LLVM_NAME = re.compile(r"^libLLVM(?:-(\d+)[.\d]*\.so[.\d]*|\.so\.(\d+)[.\d]*)$")
 
 _chosen_variant: str | None = None
-
-
-@dataclass
-class ReferenceRender:
-    """Float32 linear radiance images (H, W, 3), row 0 = top, and the object mask."""
-
-    mu: np.ndarray
-    rho: np.ndarray
-    object_mask: np.ndarray  # (H, W) bool: first hit of some sub-pixel ray is synthetic
-    coverage: np.ndarray  # (H, W) float32: fraction of the sub-pixel rays that hit O first
-    variant: str
-    spp: int
-    max_depth: int
-    seed: int
-    seconds: dict[str, float] = field(default_factory=dict)
 
 
 def find_libllvm(min_major: int = MIN_LLVM_MAJOR) -> Path | None:
@@ -260,49 +247,6 @@ def _subpixel_film_positions(rows: np.ndarray, columns: np.ndarray, width: int, 
     return np.broadcast_to(x, shape).ravel(), np.broadcast_to(y, shape).ravel()
 
 
-@dataclass(frozen=True)
-class Tile:
-    """A window of the image, rendered on its own with its own seed."""
-
-    index: int  # in row-major order over the image
-    x0: int
-    y0: int
-    width: int
-    height: int
-
-    @property
-    def crop(self) -> tuple[int, int, int, int]:
-        return self.x0, self.y0, self.width, self.height
-
-
-@dataclass
-class TileRender:
-    """mu, rho, mask and coverage of one tile (float32 / bool, (h, w[, 3]))."""
-
-    tile: Tile
-    mu: np.ndarray
-    rho: np.ndarray
-    object_mask: np.ndarray
-    coverage: np.ndarray
-    variant: str
-    seconds: dict[str, float] = field(default_factory=dict)
-
-
-def image_tiles(width: int, height: int, tile_px: int) -> list[Tile]:
-    """Tiles of at most ``tile_px`` x ``tile_px`` pixels covering the image, row
-    by row (the last column and row narrower where the size is no multiple)."""
-    if isinstance(tile_px, bool) or not isinstance(tile_px, (int, np.integer)) or tile_px < 1:
-        raise InputError(f"--tile: must be a positive number of pixels, got {tile_px}")
-    return [Tile(i, x, y, min(tile_px, width - x), min(tile_px, height - y))
-            for i, (y, x) in enumerate((y, x) for y in range(0, height, tile_px) for x in range(0, width, tile_px))]
-
-
-def tile_seed(seed: int, index: int) -> int:
-    """The seed of tile ``index``: a hash of (seed, index), so the tiles' random
-    numbers are unrelated and do not depend on which process renders which."""
-    digest = hashlib.blake2b(f"deltafield-tile:{int(seed)}:{int(index)}".encode(), digest_size=4).digest()
-    return int.from_bytes(digest, "little")
-
 
 def render_tiles(scene: Scene, tiles: list[Tile], spp: int, max_depth: int = DEFAULT_MAX_DEPTH,
                  seed: int = 0) -> list[TileRender]:
@@ -409,51 +353,3 @@ def _assemble_tiles(scene: Scene, spp: int, max_depth: int, seed: int, tile_px: 
         raise ValueError(f"{count} tiles rendered of {len(tiles)}")
     return ReferenceRender(mu=mu, rho=rho, object_mask=mask, coverage=coverage, variant=variant,
                            spp=int(spp), max_depth=int(max_depth), seed=int(seed), seconds=seconds)
-
-
-def differential_composite(
-    background: np.ndarray, mu: np.ndarray, rho: np.ndarray, object_mask: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """(composite, delta) exactly as the real-time renderer forms them.
-
-    Real-surface and empty pixels: ``background + (rho - mu)`` (the photo plus the
-    object's shadow and bounce light); object pixels: ``rho`` (the object itself).
-    ``delta = composite - background``.
-    """
-    background = np.asarray(background, dtype=np.float32)
-    mu = np.asarray(mu, dtype=np.float32)
-    rho = np.asarray(rho, dtype=np.float32)
-    mask = np.asarray(object_mask, dtype=bool)
-    if not (background.shape == mu.shape == rho.shape) or mask.shape != mu.shape[:2]:
-        raise InputError(
-            f"background {background.shape}, mu {mu.shape}, rho {rho.shape} and mask {mask.shape} must "
-            "have the same size (the background must match the camera's width and height)"
-        )
-    composite = np.where(mask[:, :, None], rho, background + (rho - mu)).astype(np.float32)
-    delta = (composite - background).astype(np.float32)
-    return composite, delta
-
-
-REFERENCE_FILES = ("composite.exr", "composite.png", "delta.exr", "mask.png", "mu.exr", "rho.exr")
-
-
-def reference_files(background: np.ndarray, result: ReferenceRender, exposure: float = 1.0) -> dict[str, bytes]:
-    """The encoded files of a reference folder (REFERENCE_FILES): the composite
-    over ``background``, its delta, O's mask and the path-traced mu and rho,
-    as ``deltafield reference`` writes them and ``deltafield compare`` reads them.
-    ``exposure`` (the scene's) scales the composite and its delta as ``render``
-    scales its own; mu and rho stay radiance."""
-    from ..imageio import encode_exr, encode_png, srgb8
-
-    e = np.float32(exposure)
-    composite, delta = differential_composite(np.asarray(background, dtype=np.float32) * e,
-                                              np.asarray(result.mu, dtype=np.float32) * e,
-                                              np.asarray(result.rho, dtype=np.float32) * e, result.object_mask)
-    return {
-        "composite.exr": encode_exr(composite),
-        "composite.png": encode_png(srgb8(composite)),
-        "delta.exr": encode_exr(delta),
-        "mask.png": encode_png(np.where(result.object_mask, 255, 0).astype(np.uint8)),
-        "mu.exr": encode_exr(result.mu),
-        "rho.exr": encode_exr(result.rho),
-    }

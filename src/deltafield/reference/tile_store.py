@@ -5,7 +5,7 @@ an interrupted run can go on where it stopped (``deltafield reference --tile N
 They live in ``OUT/.reference-tiles/``: ``job.json`` says which render they belong
 to (scene, size, spp, depth, seed, tile size); each tile is one ``tile_<index>.npz``
 written atomically. A tile's bytes depend only on the job and its index
-(``reference.render.tile_seed``), so tiles kept from an earlier run are the ones
+(``reference.tiles.tile_seed``), so tiles kept from an earlier run are the ones
 this run would render. The folder is removed once the outputs are written.
 """
 
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .render import Tile, TileRender
+from .tiles import Tile, TileRender
 
 FOLDER = ".reference-tiles"
 

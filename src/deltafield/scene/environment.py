@@ -1,22 +1,17 @@
 """Environment light: an HDR probe as one infinitely far light (docs/probe.md).
 
-A probe image (latlong panorama or fisheye photo; :mod:`deltafield.capture.fisheye`
-says which world direction each pixel sees) times ``scale`` is the radiance
-arriving from every direction, W/(m^2 sr). Directions the probe did not see
-(behind a fisheye's image circle, below ``min_elevation_deg``) send nothing.
+A probe image (latlong panorama or fisheye photo; :mod:`deltafield.capture.fisheye` says
+which world direction each pixel sees) times ``scale`` is the radiance arriving from every
+direction, W/(m^2 sr); directions the probe did not see (behind a fisheye's image circle,
+below ``min_elevation_deg``) send nothing. ``dvct`` reads it directly, its cones ending on
+it prefiltered to their aperture (:func:`prefiltered_latlong`); the methods that need
+point lights get its median cut into K directional lights, each with its own shadow maps
+(:func:`point_lights`, the ``environment_lights`` setting; a scene's ``type = "probe"``
+lights are that median cut of a probe file: :func:`lights_from_probe`).
 
-Two uses:
-
-* ``dvct`` reads it directly: its cones end on the environment, prefiltered to
-  the cones' aperture (:func:`prefiltered_latlong`);
-* the methods that need point lights get its median cut into K directional
-  lights (:func:`point_lights`, the ``environment_lights`` setting), each with
-  its own shadow maps: K crisp shadows where the truth has one soft one.
-
-World lat-long grids here have column c centred at phi = 2 pi (c + 0.5) / W
-and row r at theta = pi (r + 0.5) / H, with d = (sin theta sin phi, cos theta,
--sin theta cos phi) (the axes of Mitsuba's envmap; rows at half-row centres so
-that a texture lookup is u = phi / 2 pi, v = theta / pi).
+World lat-long grids here have column c centred at phi = 2 pi (c + 0.5) / W and row r at
+theta = pi (r + 0.5) / H, with d = (sin theta sin phi, cos theta, -sin theta cos phi) (the
+axes of Mitsuba's envmap; half-row centres, so that a lookup is u = phi / 2 pi, v = theta / pi).
 """
 
 from __future__ import annotations
@@ -24,11 +19,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from pathlib import Path
 
 import numpy as np
 
+from ..capture.probe import (DEFAULT_LIGHTS, ProbeLights, probe_mapping_for, read_probe_image, sample_probe,
+                             sample_probe_file)
 from ..errors import InputError
-from .model import DirectionalLight
+from .lights import DirectionalLight
 
 # The prefiltered map the cones read: its texels are narrower than the widest cone
 # aperture used (64 cones: 10 degrees half-angle) so bilinear lookup adds little blur.
@@ -143,11 +141,9 @@ class EnvironmentLight(_Prefiltering):
 
     def point_lights(self, count: int) -> list[DirectionalLight]:
         """Median cut into ``count`` directional lights (capture.probe, brightest first)."""
-        from ..capture.probe import sample_probe
-
         result = sample_probe(self.scale * np.asarray(self.image_rgb, dtype=np.float64), self.mapping, count,
                               self.min_elevation_deg, self.source)
-        return list(result.lights)
+        return directional_lights(result)
 
     def compact_sources(self, count: int, half_angle_rad: float) -> tuple[list[DirectionalLight], "BinnedEnvironment"]:
         """(directional lights, the rest): the ``count`` strongest light sources
@@ -251,8 +247,6 @@ def load_environment(path, model: str = "latlong", scale: float = 1.0, rotate_de
                      camera_to_world=None, mirror: bool = False, min_elevation_deg: float | None = None,
                      center=None, radius=None, calibration=None) -> EnvironmentLight:
     """Read a probe file as an environment light; InputError names the file and field."""
-    from ..capture.probe import probe_mapping_for, read_probe_image
-
     source = str(path)
     if not math.isfinite(scale) or scale < 0.0:
         raise InputError(f"{source}: scale: must be a finite number >= 0, got {scale}")
@@ -265,6 +259,44 @@ def load_environment(path, model: str = "latlong", scale: float = 1.0, rotate_de
     light = EnvironmentLight(image, mapping, float(scale), min_elevation, source)
     _check_irradiance(light, image, source)
     return light
+
+
+def lights_from_probe(
+    path: str | Path,
+    model: str = "equidistant",
+    lights: int = DEFAULT_LIGHTS,
+    center: tuple[float, float] | None = None,
+    radius: float | None = None,
+    camera_to_world=None,
+    rotate_deg: float = 0.0,
+    mirror: bool = False,
+    min_elevation_deg: float | None = None,
+    calibration=None,
+) -> list[DirectionalLight]:
+    """Directional lights (highest mean radiance first) importance-sampled from a probe file
+    (``capture.probe``'s median cut; a scene's ``type = "probe"`` lights).
+
+    ``model``: equidistant | equisolid | stereographic | orthographic | opencv | latlong.
+    ``center`` (x, y) and ``radius`` (the 90-degree radius, px) of the image circle
+    default to the image centre and half the shorter side (radial models only).
+    ``camera_to_world``: 3x3 rotation, columns = image x, image y (down), optical axis in
+    the world; default looking straight up (latlong: identity). ``rotate_deg`` turns the
+    probe about world +y (positive: +z towards +x). ``mirror`` reads the image flipped
+    left-right. ``min_elevation_deg``: pixels seeing below it are ignored (default 0 for
+    fisheye models, -90, i.e. keep everything, for latlong). ``calibration``: an OpenCV
+    FileStorage file or a (K, D) pair for the opencv fisheye model.
+    Raises InputError naming the file and field for any bad input.
+    """
+    result, _ = sample_probe_file(
+        path, model, lights, center, radius, camera_to_world, rotate_deg, mirror, min_elevation_deg, calibration
+    )
+    return directional_lights(result)
+
+
+def directional_lights(result: ProbeLights) -> list[DirectionalLight]:
+    """The scene's lights of a probe's median cut, in its order."""
+    return [DirectionalLight(direction_world=np.array(d), irradiance_w_m2=np.array(e))
+            for d, e in zip(result.direction_world, result.irradiance_w_m2)]
 
 
 def _check_irradiance(light: EnvironmentLight, image: np.ndarray, source: str) -> None:

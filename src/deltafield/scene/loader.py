@@ -15,16 +15,15 @@ from pydantic import ValidationError
 
 from ..capture.calibration import fit_intrinsics_to_image, read_camera_calibration
 from ..capture.marker import pose_from_marker
-from ..capture.probe import lights_from_probe
-from .environment import load_environment
+from .environment import lights_from_probe, load_environment
 from ..errors import InputError
 from ..imageio import read_image_linear, srgb_to_linear
-from ..methods.registry import methods_using, unused_settings
 from .gtjson import load_gt_scene
 from .model import Camera, DirectionalLight, MeshInstance, Scene, Settings, SpotLight, VolumeBounds
 from .reading import (intrinsic_matrix, object_transform, placed_mesh, read_mesh, read_scene_text, rigid_pose,
                       shape_mesh, unit_vector)
-from .schema import FromMarkerSpec, ObjectSpec, SceneSpec
+from .schema import FromMarkerSpec, ObjectSpec, scene_spec_model
+from .settings_schema import SettingsProblem, resolve_settings
 
 # A hand-written camera pose carries a few digits: its rotation may be this far from orthonormal.
 _ROTATION_TOLERANCE = 1e-4
@@ -48,27 +47,21 @@ def load_scene(path: str | Path, background: Literal["mu"] | None = "mu") -> Sce
     except RecursionError:
         raise InputError(f"{path}: not a scene: nested too deeply to read") from None
     try:
-        spec = SceneSpec.model_validate(raw)
+        spec = scene_spec_model().model_validate(raw)
     except ValidationError as exc:
         raise InputError(_describe(path, text, exc, raw)) from None
-    _check_settings_used(spec, path, text)
-    return build_scene(spec, path.parent, str(path))
-
-
-def _check_settings_used(spec: SceneSpec, path: Path, text: str) -> None:
-    """A setting the file gives that its method does not read is a mistake
-    (``--method`` on the command line may still pick another method)."""
-    given = sorted(spec.settings.model_fields_set - {"method"})
-    for name in unused_settings(spec.settings.method, given):
-        line = _line_of(text, ["settings", name])
+    try:
+        settings = resolve_settings(spec.settings)
+    except SettingsProblem as problem:
+        line = _line_of(text, ["settings", *problem.loc])
         where = f"{path}:{line}" if line else str(path)
-        users = ", ".join(methods_using(name))
-        method = spec.settings.method
-        if "method" not in spec.settings.model_fields_set:
-            method += f" method (the default; set method = \"{methods_using(name)[0]}\" to use it)"
-        else:
-            method += " method"
-        raise InputError(f"{where}: settings.{name}: the {method} does not read it (a setting of {users})")
+        raise InputError(f"{where}: {settings_key(problem)}: {problem.message}") from None
+    return build_scene(spec, path.parent, str(path), settings)
+
+
+def settings_key(problem: SettingsProblem) -> str:
+    """The key a settings problem names, as the file writes it (``settings.dvct.cones``)."""
+    return ".".join(["settings", *problem.loc])
 
 
 def _describe(path: Path, text: str, exc: ValidationError, raw=None) -> str:
@@ -175,7 +168,15 @@ def _toml_basic_string(body: str) -> str:
         return body
 
 
-def build_scene(spec: SceneSpec, base: Path, source: str) -> Scene:
+def build_scene(spec, base: Path, source: str, settings: Settings | None = None) -> Scene:
+    """The Scene of a validated file (``spec``, of :func:`.schema.scene_spec_model`);
+    ``settings`` its resolved ``[settings]`` (default: resolved here, InputError naming the key)."""
+    if settings is None:
+        try:
+            settings = resolve_settings(spec.settings)
+        except SettingsProblem as problem:
+            raise InputError(f"{source}: {settings_key(problem)}: {problem.message}") from None
+
     def resolve(p: str) -> Path:
         q = Path(p)
         return q if q.is_absolute() else base / q
@@ -189,7 +190,6 @@ def build_scene(spec: SceneSpec, base: Path, source: str) -> Scene:
             environment = environment_from_spec(light, resolve, f"lights[{i}]", source)
         else:
             lights.extend(lights_from_spec(light, resolve, f"lights[{i}]", source))
-    settings = Settings(**spec.settings.model_dump())
     volume = None if spec.volume is None else VolumeBounds(np.array(spec.volume.min), np.array(spec.volume.max))
     h, w = camera.height, camera.width
     if spec.background.image is not None:
@@ -206,7 +206,7 @@ def build_scene(spec: SceneSpec, base: Path, source: str) -> Scene:
                  environment=environment)
 
 
-def _camera(spec: SceneSpec, resolve, source: str) -> Camera:
+def _camera(spec, resolve, source: str) -> Camera:
     c = spec.camera
     if c.calibration is not None:
         calibration = read_camera_calibration(resolve(c.calibration))

@@ -4,22 +4,25 @@ material colour or texture it cannot use (NaN, a word, out of [0, 1], a missing
 or undecodable image, texture coordinates past the file's) replaced by a
 default, all without a word. These checks read the file's own text and headers,
 as trimesh does (the same file type by suffix, the same asset resolver), and
-leave any other malformation to trimesh's own errors (``reading.read_mesh``)."""
+leave any other malformation to trimesh's own errors (``reading.read_mesh``).
+
+Here: the two checks and the PLY, OFF and STL bodies; a glTF's and a GLB's are
+:mod:`.gltf_checks`, an OBJ's materials :mod:`.obj_checks`, the files a material
+names :mod:`.mesh_assets`."""
 
 from __future__ import annotations
 
-import base64
-import io
-import json
-import math
 import re
 import struct
-import warnings
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
+from .gltf_checks import GltfFile
+from .mesh_assets import mesh_resolver, texture_problem
+from .obj_checks import obj_material_problem
+
 
 def _mesh_error(where: str, mesh_path: Path, what: str) -> InputError:
     return InputError(f"{where}: {mesh_path}: {what}")
@@ -48,7 +51,7 @@ def check_mesh_body(mesh_path: Path, where: str) -> None:
     elif suffix == ".stl":
         problem = _stl_shortfall(data)
     else:
-        problem = _Gltf(mesh_path, data).body_problem()
+        problem = GltfFile(mesh_path, data).body_problem()
     if problem is not None:
         raise _mesh_error(where, mesh_path, problem)
 
@@ -177,228 +180,6 @@ def _stl_shortfall(data: bytes) -> str | None:
     return None
 
 
-def _asset(resolver, name: str) -> tuple[bytes | None, str | None]:
-    """(bytes, None) of a file a mesh names, found as trimesh finds it, or (None, why not)."""
-    try:
-        return resolver.get(name), None
-    except FileNotFoundError:
-        return None, f"{name}: not found beside the mesh"
-    except ValueError:  # trimesh reads nothing outside the mesh's folder
-        return None, f"{name}: outside the mesh's folder (trimesh reads files only from there and below)"
-    except OSError as exc:
-        return None, f"{name}: cannot be read ({exc.strerror or exc})"
-
-
-def _image_problem(blob: bytes) -> str | None:
-    """Why ``blob`` is not an image PIL decodes whole (trimesh's reader), or None."""
-    from PIL import Image
-
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", Image.DecompressionBombWarning)  # trimesh's own read warns
-            with Image.open(io.BytesIO(blob)) as image:
-                image.load()
-    except Exception as exc:  # PIL raises many kinds for a file it cannot decode
-        return f"not a readable image ({exc})"
-    return None
-
-
-def _texture_problem(resolver, name: str) -> str | None:
-    """Why the texture file ``name`` (as a material names it) is not there or not an image."""
-    blob, why = _asset(resolver, name)
-    if why is None:
-        why = _image_problem(blob)
-        return None if why is None else f"{name}: {why}"
-    return why
-
-
-def _resolver(mesh_path: Path):
-    from trimesh.resolvers import FilePathResolver
-
-    return FilePathResolver(str(mesh_path))
-
-
-class _Gltf:
-    """A glTF or GLB file's JSON and binary data, as trimesh reads them."""
-
-    JSON, BIN = 0x4E4F534A, 0x004E4942
-
-    def __init__(self, path: Path, data: bytes):
-        self.path, self.data = path, data
-        self.glb = path.suffix.lower() == ".glb"
-        self.doc, self.bin, self.problem = None, None, None
-        self._buffers: dict[int, bytes | None] = {}
-        text = data
-        if self.glb:
-            if len(data) < 12 or data[:4] != b"glTF":
-                return
-            length = struct.unpack_from("<I", data, 8)[0]
-            if length > len(data):
-                self.problem = f"truncated: its GLB header declares {length} bytes, the file has {len(data)}"
-                return
-            text, pos = None, 12
-            while pos + 8 <= length:
-                size, kind = struct.unpack_from("<II", data, pos)
-                pos += 8
-                if pos + size > length:
-                    self.problem = (f"truncated: a GLB chunk declares {size} bytes at byte {pos}, the file has "
-                                    f"{length - pos} more")
-                    return
-                if kind == self.JSON and text is None:
-                    text = data[pos:pos + size]
-                elif kind == self.BIN and self.bin is None:
-                    self.bin = data[pos:pos + size]
-                pos += size
-            if text is None:
-                return
-        try:
-            doc = json.loads(text.decode("utf-8"))
-        except (UnicodeDecodeError, ValueError, RecursionError):
-            return  # trimesh's error says so
-        self.doc = doc if isinstance(doc, dict) else None
-
-    def _list(self, key: str) -> list:
-        value = self.doc.get(key) if self.doc is not None else None
-        return value if isinstance(value, list) else []
-
-    def buffer(self, index: int) -> tuple[bytes | None, str | None]:
-        """(data, None) of ``buffers[index]``, or (None, why not) (None, None: unknown)."""
-        buffers = self._list("buffers")
-        if not _index(index, buffers) or not isinstance(buffers[index], dict):
-            return None, None
-        uri = buffers[index].get("uri")
-        if uri is None:
-            return (self.bin, None) if self.glb and index == 0 and self.bin is not None else (None, None)
-        if not isinstance(uri, str):
-            return None, None
-        if index not in self._buffers:
-            start = uri.find("base64,")
-            if start >= 0:
-                try:
-                    self._buffers[index] = base64.b64decode(uri[start + 7:])
-                except ValueError:
-                    return None, f"buffers[{index}].uri: not valid base64 data"
-            else:
-                blob, why = _asset(_resolver(self.path), uri)
-                if blob is None:
-                    return None, f"buffers[{index}].uri: {why}"
-                self._buffers[index] = blob
-        return self._buffers[index], None
-
-    def body_problem(self) -> str | None:
-        if self.problem is not None or self.doc is None:
-            return self.problem
-        held: dict[int, int] = {}
-        for i, buffer in enumerate(self._list("buffers")):
-            declared = buffer.get("byteLength") if isinstance(buffer, dict) else None
-            if not _whole(declared):
-                continue
-            data, why = self.buffer(i)
-            if why is not None:
-                return why
-            if data is None:
-                continue
-            held[i] = len(data)
-            if declared > len(data):
-                return f"truncated: buffers[{i}].byteLength is {declared}, but its data holds {len(data)} bytes"
-        for j, view in enumerate(self._list("bufferViews")):
-            if not isinstance(view, dict) or not _index(view.get("buffer"), held):
-                continue
-            offset, length = view.get("byteOffset", 0), view.get("byteLength")
-            if all(_whole(x) for x in (offset, length)) and offset + length > held[view["buffer"]]:
-                return (f"bufferViews[{j}] reaches byte {offset + length}, but buffers[{view['buffer']}] holds "
-                        f"{held[view['buffer']]} bytes")
-        return None
-
-    def image(self, index: int) -> tuple[bytes | None, str | None]:
-        """(bytes, None) of ``images[index]``, or (None, why not)."""
-        images = self._list("images")
-        if not _index(index, images) or not isinstance(images[index], dict):
-            return None, f"images[{index}]: no such image"
-        image = images[index]
-        where = f"images[{index}]"
-        if image.get("mimeType") == "image/ktx2":
-            return None, f"{where}: a KTX2 image, which trimesh does not read"
-        if "bufferView" in image:
-            views = self._list("bufferViews")
-            k = image["bufferView"]
-            view = views[k] if _index(k, views) else None
-            if not isinstance(view, dict):
-                return None, f"{where}.bufferView: no such buffer view"
-            data, why = self.buffer(view.get("buffer"))
-            offset, length = view.get("byteOffset", 0), view.get("byteLength")
-            if data is None or not (_whole(offset) and _whole(length)):
-                return None, why or f"{where}: its buffer view's data is not there"
-            return data[offset:offset + length], None
-        uri = image.get("uri")
-        if not isinstance(uri, str):
-            return None, f"{where}: neither a uri nor a bufferView"
-        start = uri.find("base64,")
-        if start >= 0:
-            try:
-                return base64.b64decode(uri[start + 7:]), None
-            except ValueError:
-                return None, f"{where}.uri: not valid base64 data"
-        blob, why = _asset(_resolver(self.path), uri)
-        return blob, None if why is None else f"{where}.uri: {why}"
-
-    def material_problem(self) -> str | None:
-        """What is wrong with the base colour of a material a primitive uses: its
-        ``baseColorFactor`` (numbers in [0, 1]) or its ``baseColorTexture`` (an image there
-        and decodable)."""
-        if self.doc is None:
-            return None
-        materials, used = self._list("materials"), []
-        for m, mesh in enumerate(self._list("meshes")):
-            primitives = mesh.get("primitives") if isinstance(mesh, dict) else None
-            for p, primitive in enumerate(primitives if isinstance(primitives, list) else []):
-                if isinstance(primitive, dict) and "material" in primitive:
-                    index = primitive["material"]
-                    if not _index(index, materials) or not isinstance(materials[index], dict):
-                        return f"meshes[{m}].primitives[{p}].material: no material {json.dumps(index)}"
-                    if index not in used:
-                        used.append(index)
-        for index in used:
-            field = f"materials[{index}]"
-            pbr = materials[index].get("pbrMetallicRoughness") or {}
-            if not isinstance(pbr, dict):
-                return f"{field}.pbrMetallicRoughness: not an object"
-            if "baseColorFactor" in pbr:
-                factor = pbr["baseColorFactor"]
-                if not (isinstance(factor, list) and len(factor) in (3, 4) and all(_unit_number(x) for x in factor)):
-                    return (f"{field}.pbrMetallicRoughness.baseColorFactor: must be 4 numbers in [0, 1], got "
-                            f"{json.dumps(factor)}")
-            texture = pbr.get("baseColorTexture")
-            if texture is None:
-                continue
-            textures = self._list("textures")
-            t = texture.get("index") if isinstance(texture, dict) else None
-            if not _index(t, textures) or not isinstance(textures[t], dict):
-                return f"{field}.pbrMetallicRoughness.baseColorTexture: no texture {t}"
-            if "source" not in textures[t]:
-                continue  # an extension's image (trimesh's to read)
-            source = textures[t]["source"]
-            blob, why = self.image(source)
-            if why is None and (why := _image_problem(blob)) is not None:
-                why = f"images[{source}]: {why}"
-            if why is not None:
-                return f"{field}.pbrMetallicRoughness.baseColorTexture: textures[{t}]: {why}"
-        return None
-
-
-def _whole(x) -> bool:
-    return isinstance(x, int) and not isinstance(x, bool) and x >= 0
-
-
-def _index(i, items) -> bool:
-    """Whether ``i`` is an index into ``items`` (a list, or a dict's int keys)."""
-    return _whole(i) and (i in items if isinstance(items, dict) else i < len(items))
-
-
-def _unit_number(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and 0.0 <= x <= 1.0
-
-
 def check_mesh_material(mesh_path: Path, where: str) -> None:
     """An InputError where the colour the mesh's material gives (``albedo = "mesh"``)
     is one trimesh would replace without a word: a material colour that is not three
@@ -412,11 +193,11 @@ def check_mesh_material(mesh_path: Path, where: str) -> None:
         return
     data = _mesh_bytes(mesh_path, where)
     if suffix == ".obj":
-        problem = _obj_material_problem(mesh_path, data)
+        problem = obj_material_problem(mesh_path, data)
     elif suffix == ".ply":
         problem = _ply_texture_problem(mesh_path, data)
     else:
-        problem = _Gltf(mesh_path, data).material_problem()
+        problem = GltfFile(mesh_path, data).material_problem()
     if problem is not None:
         raise _mesh_error(where, mesh_path, f"albedo = \"mesh\": {problem}")
 
@@ -425,101 +206,5 @@ def _ply_texture_problem(mesh_path: Path, data: bytes) -> str | None:
     header = _ply_header(data)
     if header is None or header[2] is None:
         return None
-    why = _texture_problem(_resolver(mesh_path), header[2])
+    why = texture_problem(mesh_resolver(mesh_path), header[2])
     return None if why is None else f"TextureFile {why}"
-
-
-def _obj_material_problem(mesh_path: Path, data: bytes) -> str | None:
-    """The OBJ's material library, the materials its faces use (``usemtl``), their
-    ``Kd`` and ``map_Kd``, and the texture coordinates its faces name."""
-    text = data.decode("utf-8", "replace").replace("\r\n", "\n").replace("\\\n", "")
-    lines = text.splitlines()
-    library, used, texcoords = None, {}, 0
-    for number, line in enumerate(lines, start=1):
-        stripped = line.strip()
-        if stripped.startswith("mtllib") and library is None and stripped[6:7].isspace():
-            library = stripped[6:].strip()  # trimesh reads the first mtllib line, all of it one name
-        elif stripped.startswith("usemtl") and stripped[6:7].isspace():
-            used.setdefault(stripped[6:].strip(), number)
-        elif stripped.startswith("vt") and stripped[2:3].isspace():
-            texcoords += 1
-    problem = _vt_problem(lines, texcoords)
-    if problem is not None or not used:
-        return problem
-    if library is None:
-        name, number = next(iter(used.items()))
-        return f"line {number}: usemtl {name}, but the file names no material library (mtllib)"
-    resolver = _resolver(mesh_path)
-    blob, why = _asset(resolver, library)
-    if blob is None:
-        return f"mtllib {why}"
-    return _mtl_problem(blob.decode("utf-8", "replace"), library, used, resolver)
-
-
-def _vt_problem(lines: list[str], texcoords: int) -> str | None:
-    """The first face corner whose texture coordinate (``f v/vt``) is not one of the
-    file's ``vt`` lines (1..n, or -n..-1 counted back)."""
-    for number, line in enumerate(lines, start=1):
-        if "/" not in line or not line.lstrip().startswith("f") or not line.lstrip()[1:2].isspace():
-            continue
-        for corner in line.split()[1:]:
-            parts = corner.split("/")
-            if len(parts) < 2 or parts[1] == "":
-                continue
-            try:
-                k = int(parts[1])
-            except ValueError:
-                return f"line {number}: face corner '{corner}': texture coordinate index is not a whole number"
-            if not (1 <= k <= texcoords or -texcoords <= k <= -1):
-                have = f"vt 1 to {texcoords}" if texcoords else "no vt lines"
-                return f"line {number}: a face refers to texture coordinate (vt) {k}, but the file has {have}"
-    return None
-
-
-def _mtl_problem(text: str, library: str, used: dict, resolver) -> str | None:
-    """The ``Kd`` and ``map_Kd`` of each material in ``used`` (names to the OBJ line
-    that uses them), in the MTL's text ``text``."""
-    materials: dict[str, list] = {}
-    current = None
-    for number, line in enumerate(text.splitlines(), start=1):
-        words = line.strip().split()
-        if len(words) < 1:
-            continue
-        key = words[0].lower()
-        if key == "newmtl":
-            current = materials.setdefault(" ".join(words[1:]), [])
-        elif current is not None and key in ("kd", "map_kd", "ka", "ks", "ke"):
-            current.append((number, key, line))
-    for name, obj_line in used.items():
-        if name not in materials:
-            return f"usemtl {name} (line {obj_line}): {library} has no material of that name"
-        for number, key, line in materials[name]:
-            where = f"{library}:{number}: material '{name}'"
-            if key == "kd":
-                values = line.split()[1:]
-                if len(values) != 3 or not all(_unit_number(_float(v)) for v in values):
-                    return f"{where}: Kd must be 3 numbers in [0, 1] (r g b), got '{' '.join(values)}'"
-            elif key in ("ka", "ks", "ke"):
-                # trimesh drops every material of the file at any other count (the form "Ks 0.5" too)
-                values = line.split()[1:]
-                if len(values) != 3:
-                    return (f"{where}: {line.split()[0]} must be 3 numbers (r g b) for the material to be read, "
-                            f"got '{' '.join(values)}'")
-            else:
-                texture = line[line.lower().index("map_kd") + 6:].strip()  # all of the rest, as trimesh reads it
-                if not texture:
-                    return f"{where}: map_Kd names no file"
-                if texture.startswith("-"):
-                    return (f"{where}: map_Kd {texture}: trimesh reads no options (-s, -o, ...) here, "
-                            "only the file's name")
-                why = _texture_problem(resolver, texture)
-                if why is not None:
-                    return f"{where}: map_Kd {why}"
-    return None
-
-
-def _float(word: str) -> float:
-    try:
-        return float(word)
-    except ValueError:
-        return math.nan

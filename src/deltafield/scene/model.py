@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .lights import DirectionalLight, Light, SpotLight  # noqa: F401  (the scene's lights, importable from here too)
 from .settings import Settings
 
 if TYPE_CHECKING:
@@ -86,29 +87,6 @@ class MeshInstance:
 
 
 @dataclass(frozen=True)
-class DirectionalLight:
-    direction_world: np.ndarray  # unit vector along which the light travels
-    irradiance_w_m2: np.ndarray  # (3,) on a surface perpendicular to the direction
-    # Seen from the scene the light is a disc of this angular radius (the sun: 0.27;
-    # a window a metre away: several degrees), so its shadows have penumbrae; 0: a point.
-    angular_radius_deg: float = 0.0
-
-
-@dataclass(frozen=True)
-class SpotLight:
-    """Intensity I f(theta): f = 1 inside ``inner_deg``, linear in angle to 0 at ``outer_deg``."""
-
-    position_world: np.ndarray
-    direction_world: np.ndarray  # beam axis, unit, away from the light
-    intensity_w_sr: np.ndarray  # (3,) on the axis
-    inner_deg: float
-    outer_deg: float
-
-
-Light = DirectionalLight | SpotLight
-
-
-@dataclass(frozen=True)
 class VolumeBounds:
     """Axis-aligned box the volume must cover (it is snapped to whole cells)."""
 
@@ -134,4 +112,5 @@ class Scene:
     environment: EnvironmentLight | None = None
 
     def with_settings(self, **overrides) -> "Scene":
-        return replace(self, settings=replace(self.settings, **overrides))
+        """The scene with settings changed by flat key (``dvct_cones=16``)."""
+        return replace(self, settings=self.settings.replace(**overrides))

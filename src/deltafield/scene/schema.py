@@ -8,9 +8,10 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, create_model, model_validator
 
-from .settings import settings_model
+from .settings import registry_generation
+from .settings_schema import settings_model
 
 # What the GPU's float32 carries, with room for the products the pipeline forms:
 # lengths, coordinates and matrix entries within a million (metres: a float32
@@ -157,10 +158,6 @@ class EnvironmentSpec(_ProbeImage):
 LightSpec = Annotated[DirectionalSpec | SpotSpec | ProbeSpec | EnvironmentSpec, Field(discriminator="type")]
 
 
-# Declared once, with the rest of what a setting is, in scene/settings.py.
-SettingsSpec = settings_model()
-
-
 class VolumeSpec(Strict):
     min: Vec3
     max: Vec3
@@ -178,7 +175,10 @@ class VolumeSpec(Strict):
 FORMAT_VERSION = 1
 
 
-class SceneSpec(Strict):
+class _SceneSpec(Strict):
+    """The scene file but its ``[settings]``, whose model follows the registered
+    methods (:func:`scene_spec_model` adds it)."""
+
     format_version: Annotated[int, Field(ge=1, le=FORMAT_VERSION, strict=True)] = FORMAT_VERSION
     camera: CameraSpec
     background: BackgroundSpec
@@ -194,7 +194,7 @@ class SceneSpec(Strict):
     real: list[ObjectSpec] = Field(min_length=1)
     synthetic: list[ObjectSpec] = Field(default_factory=list)
     lights: list[LightSpec] = Field(min_length=1)
-    settings: SettingsSpec = Field(default_factory=SettingsSpec)
+    settings: BaseModel = Field(default=None)  # replaced by scene_spec_model
     volume: VolumeSpec | None = None
 
     @model_validator(mode="after")
@@ -212,3 +212,26 @@ class SceneSpec(Strict):
         if uses_photo and self.background.image is None:
             raise ValueError("light_registration and albedo = \"from_photo\" need a background image")
         return self
+
+
+_SCENE_MODELS: dict = {}
+
+
+def scene_spec_model():
+    """The scene file's model with ``[settings]`` for the methods registered now."""
+    generation = registry_generation()
+    if generation not in _SCENE_MODELS:
+        _SCENE_MODELS.clear()
+        settings = settings_model()
+        _SCENE_MODELS[generation] = create_model(
+            "SceneSpec", __base__=_SceneSpec, settings=(settings, Field(default_factory=settings)))
+    return _SCENE_MODELS[generation]
+
+
+def __getattr__(name: str):
+    # SceneSpec and SettingsSpec as they are for the methods registered now.
+    if name == "SceneSpec":
+        return scene_spec_model()
+    if name == "SettingsSpec":
+        return settings_model()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,17 +1,18 @@
 """Render settings, each declared once: type, default, valid range, unit, help.
 
-Everything else is derived from :class:`Settings`' fields:
+The common settings are :class:`Settings`' fields; each method declares its
+own as a :class:`MethodSettings` dataclass in its package
+(``deltafield/methods/<name>/__init__.py``) and registers it with the method
+(``deltafield.methods.registry.register``), which calls
+:func:`register_method_settings`. This module imports nothing from
+``methods/``: the methods come to it.
 
-* the scene file's ``[settings]`` schema (:func:`settings_model`, pydantic,
-  unknown keys rejected, ranges enforced);
-* the command line's setting overrides (``deltafield.commands.common``);
-* the table in docs/scene-format.md (:func:`markdown_table`; a test checks the
-  document holds exactly that table, ``python -m deltafield.scene.settings``
-  prints it).
-
-Which method reads which setting is declared by the method's registration
-(``deltafield.methods.registry``); a setting marked ``common`` is read by every
-method. Defaults are the paper's (Franke 2013) where it gives one.
+From those declarations alone come the scene file's ``[settings]`` schema (flat
+keys such as ``dvct_cones`` and the per-method tables such as
+``[settings.dvct] cones``, :mod:`.settings_schema`), the command line's
+overrides (``deltafield.commands.common``) and the table of
+docs/scene-format.md (:func:`markdown_table`; ``python -m
+deltafield.scene.settings`` prints it).
 """
 
 from __future__ import annotations
@@ -19,177 +20,225 @@ from __future__ import annotations
 import dataclasses
 import typing
 from dataclasses import dataclass
-from functools import cache
-from typing import Annotated, Literal
+from typing import Literal
 
-# Setting names are also CLI flags: --lpv-resolution for lpv_resolution.
 _META = "deltafield.setting"
 
 
-def setting(default, help: str, *, unit: str = "", ge=None, gt=None, le=None, valid: str = "",
-            common: bool = False):
-    """A field of :class:`Settings` with what the schema, the CLI and the docs need."""
+def setting(default, help: str, *, unit: str = "", ge=None, gt=None, le=None, valid: str = "", flat: str = ""):
+    """A settings field with what the schema, the CLI and the docs need.
+    ``flat``: its key in ``[settings]`` and its ``--flag`` when that differs from
+    the field's name (a method's ``cones`` is ``dvct_cones``)."""
     return dataclasses.field(default=default, metadata={_META: {
-        "help": help, "unit": unit, "ge": ge, "gt": gt, "le": le, "valid": valid, "common": common}})
+        "help": help, "unit": unit, "ge": ge, "gt": gt, "le": le, "valid": valid, "flat": flat}})
+
+
+@dataclass(frozen=True)
+class Declaration:
+    """One setting as declared: ``name`` in its dataclass, ``flat`` in
+    ``[settings]`` and on the command line; ``methods`` None for a common one."""
+
+    name: str
+    flat: str
+    kind: object
+    default: object
+    help: str
+    unit: str
+    ge: object
+    gt: object
+    le: object
+    valid: str
+    methods: tuple[str, ...] | None
+
+    def same_setting(self, other: "Declaration") -> bool:
+        """Two methods' declarations of one flat key must agree but for who reads it."""
+        return dataclasses.replace(self, methods=None) == dataclasses.replace(other, methods=None)
+
+
+def declarations_of(cls, methods: tuple[str, ...] | None) -> list[Declaration]:
+    hints = typing.get_type_hints(cls)
+    found = []
+    for f in dataclasses.fields(cls):
+        if _META not in f.metadata:
+            continue
+        meta = f.metadata[_META]
+        found.append(Declaration(f.name, meta["flat"] or f.name, hints[f.name], f.default, meta["help"],
+                                 meta["unit"], meta["ge"], meta["gt"], meta["le"], meta["valid"], methods))
+    return found
+
+
+@dataclass(frozen=True)
+class MethodSettings:
+    """A method's own settings: subclass it as a frozen dataclass of
+    :func:`setting` fields, in the method's package."""
+
+    def check(self) -> None:
+        """Rules between this method's settings: ValueError with the reason."""
+
+
+@dataclass(frozen=True)
+class NoSettings(MethodSettings):
+    """A method with no settings of its own."""
+
+
+# Method name -> its settings dataclass, in registration order (the order of --method's choices).
+_METHOD_SETTINGS: dict[str, type[MethodSettings]] = {}
+_GENERATION = [0]  # bumped on every change, so that what is derived from the registry is made again
+
+
+def register_method_settings(method: str, model: type[MethodSettings]) -> None:
+    """Make ``method``'s settings known (``deltafield.methods.registry.register`` calls it)."""
+    if not (isinstance(model, type) and issubclass(model, MethodSettings) and dataclasses.is_dataclass(model)):
+        raise TypeError(f"method {method}: its settings must be a MethodSettings dataclass, not {model!r}")
+    common = {d.flat for d in common_declarations()} | {d.name for d in common_declarations()}
+    for new in declarations_of(model, (method,)):
+        if new.flat in common or new.name in common:
+            raise TypeError(f"method {method}: {new.name} is a common setting (scene/settings.py)")
+        for other in flat_declarations().get(new.flat, ()):
+            if not other.same_setting(new):
+                raise TypeError(f"method {method}: {new.flat} is declared otherwise by {other.methods[0]}")
+    _METHOD_SETTINGS[method] = model
+    _GENERATION[0] += 1
+
+
+def unregister_method_settings(method: str) -> None:
+    _METHOD_SETTINGS.pop(method, None)
+    _GENERATION[0] += 1
+
+
+def registry_generation() -> int:
+    return _GENERATION[0]
+
+
+def method_names() -> tuple[str, ...]:
+    return tuple(_METHOD_SETTINGS)
+
+
+def method_settings_model(method: str) -> type[MethodSettings]:
+    if method not in _METHOD_SETTINGS:
+        raise ValueError(f"unknown method {method!r} (one of {', '.join(_METHOD_SETTINGS)})")
+    return _METHOD_SETTINGS[method]
 
 
 @dataclass(frozen=True)
 class Settings:
-    """Render settings. Defaults are the paper's (Franke 2013)."""
+    """Render settings: the common ones, and ``method_settings``, the chosen
+    method's own (its registered dataclass; its defaults when not given).
+    ``Settings.of(**flat)`` and ``settings.replace(**flat)`` take the flat keys
+    of scene files (``dvct_cones=16``)."""
 
     method: str = setting(
         "dvct", "the relighting method (the registry in deltafield.methods; docs/design.md): by default delta cone "
-        "tracing, the closest to the path tracer at interactive cost (docs/evaluation.md); `dlpv` is the paper's",
-        common=True)
+        "tracing; `dlpv` is the paper's")
     lpv_resolution: int = setting(
         32, "cells per edge of the cubic volume (N^3 cells); every method fits the lights' maps to the volume's box, "
-        "which is snapped to whole cells", unit="cells", ge=4, le=256, common=True)
-    propagation_steps: int = setting(32, "propagation iterations", ge=0, le=1024)
+        "which is snapped to whole cells", unit="cells", ge=4, le=256)
     rsm_resolution: int = setting(
-        512, "side of each light's square reflective shadow map", unit="texels", ge=16, le=4096, common=True)
-    vpl_offset_cells: float = setting(
-        0.5, "VPLs are injected this far along their surface normal, so that a surface does not light "
-        "(or darken) itself through the cell it lies in", unit="cells", ge=0.0, le=4.0)
-    lookup_offset_cells: float = setting(
-        0.5, "receivers read the volume this far along their normal; direct light is injected at the same "
-        "distance in front of its surface, where that surface's own lookup reads it", unit="cells",
-        ge=0.0, le=4.0)
+        512, "side of each light's square reflective shadow map", unit="texels", ge=16, le=4096)
     volume_scale: float = setting(
         4.0, "edge of the default volume in units of O's largest extent (below); O outside the volume takes "
-        "no part", gt=1.0, le=100.0, common=True)
-    direct_injection: Literal["two_step", "mu_only"] = setting(
-        "two_step", "`two_step`: direct light injected + at rho's texels and - at mu's (the paper); `mu_only`: "
-        "only the - at mu's texels, i.e. the light O takes from the real surfaces, without re-emitting it "
-        "around O")
-    propagate_direct: bool = setting(
-        False, "false: the direct delta (light arriving at surfaces) joins the DLPV without propagating, since "
-        "it has arrived; true: it propagates with the bounce light (the other reading of the paper; deeper "
-        "shadows, twice the propagation cost; docs/radiometry.md)")
-    object_occlusion: bool = setting(
-        True, "O blocks the delta crossing its cells (a geometry volume of O); false: the paper's unoccluded "
-        "propagation")
-    blocked_bounce: bool = setting(
-        False, "the delta also holds the real scene's bounce light that O blocks between real surfaces: mu's "
-        "VPLs propagated through O's occlusion minus their free propagation, in the same single propagation. "
-        "Off by default: measured against the path tracer it helps on one scene of three at 32 steps, two of "
-        "three at 8 (docs/evaluation.md)", valid="needs `object_occlusion = true`")
-    dir_vpls: int = setting(256, "VPLs of the `dir` method, per set (delta and object)", ge=1, le=4096)
-    dir_visibility: Literal["none", "object"] = setting(
-        "none", "VPL visibility of the `dir` method: `none` lets every VPL light its whole hemisphere; `object` "
-        "weights each VPL's light by its transmittance through O (a march through O's opacity volume on the "
-        "volume's grid) and adds a third set of `dir_vpls` VPLs, the real bounce O blocks (methods/dir.py)")
-    dvct_cones: Literal[6, 9, 16, 32, 64] = setting(
-        32, "cones per receiver of the `dvct` method, tiling the hemisphere (equal solid angles 2 pi / count, "
-        "docs/radiometry.md); the error falls with the count on every evaluated scene and the cost grows with "
-        "it (docs/evaluation.md)")
-    dvct_start_cells: float = setting(
-        2.0, "where `dvct`'s cones start, in cells along the receiver's normal: a trilinear sample reads cells up to "
-        "one cell from where it is taken and a surface lies anywhere in its cell, so nearer than two cells a cone "
-        "reads its own surface's opacity and emission", unit="cells", ge=0.5, le=4.0)
-    dvct_gather_scale: Literal["auto", 1, 2, 4, 8, 16] = setting(
-        "auto", "`dvct` gathers one pixel per scale x scale and brings it to every pixel by a depth- and "
-        "normal-aware upsampling; `auto`: about one gather per volume cell on screen (the cell's size in pixels at "
-        "the far side of the volume, 1 to 16), the finest the volume's light varies at (docs/evaluation.md "
-        "measures the error it costs)", unit="pixels")
+        "no part", gt=1.0, le=100.0)
     environment_lights: int = setting(
-        16, "the methods that need point lights (all but `dvct`) get the environment light median-cut into this "
-        "many directional lights, each with its own shadow maps; `dvct` lights the photo it renders of a real scene "
-        "(`render_real_scene`) so", ge=1, le=4096)
-    dvct_environment_sources: int = setting(
-        4, "`dvct` takes up to this many compact bright sources (lamps, windows, the sun: patches of the environment "
-        "brighter than 4x the cone-averaged radiance about them, or than 4x the radiance within 60° of them) out of "
-        "an environment light as shadow-mapped "
-        "directional lights, whose crisp shadows and bounce the cones would blur; the rest of the environment stays "
-        "with the cones (scene/environment.py: compact_sources; docs/evaluation.md measures 0-8)", ge=0, le=16)
-    dvct_real_bounces: Literal[1, 2] = setting(
-        2, "bounces of the real scene's own light in `dvct`'s model of it (`dvct_real_radiance = \"model\"`): 1, "
-        "the lights' first bounce (their RSMs); 2, that light gathered once more by the cones at surfels on the real "
-        "surfaces and sent on (built once with the lights); the bounce O blocks between real surfaces is the "
-        "real scene's whole light, so 2 holds more of it (docs/evaluation.md measures both)")
-    dvct_real_radiance: Literal["model", "photo"] = setting(
-        "model", "where `dvct` takes the real scene's outgoing light from: `model`, the lights' first bounce on the "
-        "modelled albedos (their RSMs); `photo`, the photo's radiance on the surfaces the camera sees (every bounce "
-        "and every light the photo caught) and the model elsewhere (methods/photo_radiance.py; docs/evaluation.md "
-        "measures both)", valid="`photo` needs a photo (background.image)")
-    dvct_object_opacity: Literal["coverage", "extinction"] = setting(
-        "coverage", "how `dvct`'s cones read O's cells (filled inside): `coverage` lets a footprint through by the "
-        "share O leaves open, which holds for a solid O (an opaque ball under a sky: 1.1-1.3x the blocked "
-        "irradiance, tests/test_environment.py) but lets a one-cell-thin O leak; `extinction` averages O's "
-        "extinction over the footprint, which keeps a thin sheet opaque but over-darkens a solid O 1.7-3.9x. "
-        "docs/evaluation.md measures both on every scene")
+        16, "an environment light median-cut into this many directional lights, each with its own shadow maps: "
+        "what the methods that need point lights draw, and what lights the photo a scene renders of its real scene "
+        "(`render_real_scene`)", ge=1, le=4096)
     light_registration: Literal["off", "scale", "scale_and_white_balance"] = setting(
         "off", "scale (and white-balance) the lights so that the render of the real scene matches the photo in "
-        "a least-squares sense (needs a background image; reported in `timings.json`)", common=True)
+        "a least-squares sense (needs a background image; reported in `timings.json`)")
     exposure: float = setting(
         1.0, "the only global knob: multiplies every output radiance (the photo's pixels included)", gt=0.0,
-        le=1e9, valid="(0, 1e9]", common=True)
+        le=1e9, valid="(0, 1e9]")
+    method_settings: MethodSettings | None = None  # not a setting: where the method's own are held
+
+    def __post_init__(self):
+        model = method_settings_model(self.method)
+        given = self.method_settings
+        if type(given) is not model:
+            # Another method's (the method changed): keep what both read, by flat key.
+            kept = {} if given is None else flat_values(given)
+            object.__setattr__(self, "method_settings", _method_settings_from_flat(model, kept, keep_unknown=True))
+        self.method_settings.check()
+
+    @classmethod
+    def of(cls, **flat) -> "Settings":
+        """Settings from flat keys (``method="dir", dir_vpls=64``); ValueError
+        naming a key the method does not read."""
+        return cls().replace(**flat)
+
+    def replace(self, **flat) -> "Settings":
+        """A copy with flat keys changed; a key the (resulting) method does not read is a ValueError."""
+        common = {k: flat.pop(k) for k in list(flat) if k in _COMMON_NAMES}
+        result = dataclasses.replace(self, **common)
+        if not flat:
+            return result
+        values = flat_values(result.method_settings) | flat
+        model = method_settings_model(result.method)
+        return dataclasses.replace(result, method_settings=_method_settings_from_flat(model, values))
+
+    def flat(self) -> dict:
+        """Every setting the method reads, by flat key: the common ones, then its own."""
+        common = {d.name: getattr(self, d.name) for d in common_declarations()}
+        return common | flat_values(self.method_settings)
 
 
-def declarations() -> list[tuple[dataclasses.Field, dict, type]]:
-    """(field, metadata, Python type) of every setting, in declaration order."""
-    hints = typing.get_type_hints(Settings)
-    return [(f, f.metadata[_META], hints[f.name]) for f in dataclasses.fields(Settings)]
+def flat_values(method_settings: MethodSettings) -> dict:
+    """A method's settings by flat key."""
+    return {d.flat: getattr(method_settings, d.name) for d in declarations_of(type(method_settings), None)}
 
 
-def common_settings() -> frozenset[str]:
-    return frozenset(f.name for f, meta, _ in declarations() if meta["common"])
+def _method_settings_from_flat(model, values: dict, keep_unknown: bool = False) -> MethodSettings:
+    by_flat = {d.flat: d.name for d in declarations_of(model, None)}
+    unknown = [k for k in values if k not in by_flat]
+    if unknown and not keep_unknown:
+        method = next((m for m, cls in _METHOD_SETTINGS.items() if cls is model), model.__name__)
+        raise ValueError(f"the {method} method does not read {', '.join(unknown)}")
+    return model(**{by_flat[k]: v for k, v in values.items() if k in by_flat})
+
+
+def common_declarations() -> list[Declaration]:
+    return declarations_of(Settings, None)
+
+
+_COMMON_NAMES = frozenset(d.name for d in common_declarations())
+
+
+def method_declarations(method: str) -> list[Declaration]:
+    """``method``'s own settings, in declaration order."""
+    return declarations_of(method_settings_model(method), (method,))
+
+
+def flat_declarations() -> dict[str, tuple[Declaration, ...]]:
+    """Flat key -> its declaration by each method that reads it, over every registered method."""
+    found: dict[str, list[Declaration]] = {}
+    for method in _METHOD_SETTINGS:
+        for d in method_declarations(method):
+            found.setdefault(d.flat, []).append(d)
+    return {k: tuple(v) for k, v in found.items()}
+
+
+def declarations() -> list[Declaration]:
+    """Every setting once, by flat key: the common ones, then the methods' (the
+    readers of a flat key several methods declare joined in ``methods``)."""
+    joined = [dataclasses.replace(ds[0], methods=tuple(d.methods[0] for d in ds))
+              for ds in flat_declarations().values()]
+    return common_declarations() + joined
+
+
+def methods_using(flat: str) -> tuple[str, ...]:
+    """The methods that read the flat key ``flat`` (every method for a common one)."""
+    if flat in _COMMON_NAMES:
+        return method_names()
+    return tuple(d.methods[0] for d in flat_declarations().get(flat, ()))
+
+
+def unused_settings(method: str, names) -> list[str]:
+    """Those of the flat keys ``names`` that ``method`` does not read."""
+    own = {d.flat for d in method_declarations(method)}
+    return [n for n in names if n not in own and n not in _COMMON_NAMES]
 
 
 def choices(kind) -> tuple | None:
     return typing.get_args(kind) if typing.get_origin(kind) is Literal else None
-
-
-def check_consistency(values: dict) -> None:
-    """Rules between settings (ValueError with the reason)."""
-    if values.get("blocked_bounce") and not values.get("object_occlusion", True):
-        raise ValueError("blocked_bounce = true needs object_occlusion = true (O's occlusion is what blocks)")
-
-
-@cache
-def settings_model():
-    """The pydantic model of ``[settings]``: strict types, the declared ranges,
-    unknown keys rejected, ``method`` one of the registered methods."""
-    from pydantic import BeforeValidator, ConfigDict, Field, create_model, model_validator
-
-    from ..methods.registry import method_names
-
-    fields = {}
-    for f, meta, kind in declarations():
-        if f.name == "method":
-            kind = Literal[method_names()]
-        bounds = {k: meta[k] for k in ("ge", "gt", "le") if meta[k] is not None}
-        # Strict numbers and flags: "2.0" or true is not a number, 1 not a flag (an int is a float).
-        if kind is int or kind is bool:
-            constraint = Field(strict=True, **bounds)
-        elif kind is float:
-            constraint = Field(strict=True, allow_inf_nan=False, **bounds)
-        else:
-            constraint = Field()
-        if choices(kind):
-            # A choice is matched by equality, where true == 1 and 2.0 == 2: only the choice's own type.
-            fields[f.name] = (Annotated[kind, constraint, BeforeValidator(_own_type_of(choices(kind)))], f.default)
-            continue
-        fields[f.name] = (Annotated[kind, constraint], f.default)
-
-    def consistent(self):
-        check_consistency(self.__dict__)
-        return self
-
-    return create_model("SettingsSpec", __config__=ConfigDict(extra="forbid"),
-                        __validators__={"_consistent": model_validator(mode="after")(consistent)}, **fields)
-
-
-def _own_type_of(options: tuple):
-    """A validator passing a value whose type is one of ``options``' types (bool is not int)."""
-    kinds = {type(c) for c in options}
-
-    def check(value):
-        if type(value) not in kinds:
-            shown = ", ".join(f'"{c}"' if isinstance(c, str) else f"{c}" for c in options)
-            raise ValueError(f"must be one of {shown}, got {value!r}")
-        return value
-
-    return check
 
 
 def _type_name(kind) -> str:
@@ -201,35 +250,45 @@ def _type_name(kind) -> str:
     return {int: "integer", float: "float", bool: "bool", str: "string"}[kind]
 
 
-def _valid(name: str, meta: dict, kind) -> str:
-    if name == "method":
-        from ..methods.registry import method_names
-
+def _valid(d: Declaration) -> str:
+    if d.name == "method" and d.methods is None:
         return ", ".join(f'`"{m}"`' for m in method_names())
-    if meta["valid"]:
-        return meta["valid"]
-    if choices(kind):
-        return ", ".join(f'`"{c}"`' if isinstance(c, str) else f"{c}" for c in choices(kind))
-    lo = meta["ge"] if meta["ge"] is not None else meta["gt"]
-    if lo is not None and meta["le"] is not None:
-        return f"{lo:g}..{meta['le']:g}" if meta["ge"] is not None else f"({lo:g}, {meta['le']:g}]"
+    if d.valid:
+        return d.valid
+    if choices(d.kind):
+        return ", ".join(f'`"{c}"`' if isinstance(c, str) else f"{c}" for c in choices(d.kind))
+    lo = d.ge if d.ge is not None else d.gt
+    if lo is not None and d.le is not None:
+        return f"{lo:g}..{d.le:g}" if d.ge is not None else f"({lo:g}, {d.le:g}]"
     return ""
 
 
-def markdown_table() -> str:
-    """The ``[settings]`` table of docs/scene-format.md."""
-    from ..methods.registry import methods_using
+def _shown_default(value) -> str:
+    if isinstance(value, str):
+        return f'`"{value}"`'
+    return str(value).lower() if isinstance(value, bool) else f"{value:g}"
 
-    rows = ["| key | type | unit | default | valid | methods | meaning |",
-            "| --- | --- | --- | --- | --- | --- | --- |"]
-    for f, meta, kind in declarations():
-        default = f'`"{f.default}"`' if isinstance(f.default, str) else (
-            str(f.default).lower() if isinstance(f.default, bool) else f"{f.default:g}")
-        users = "all" if meta["common"] else ", ".join(f"`{m}`" for m in methods_using(f.name))
-        rows.append(f"| `{f.name}` | {_type_name(kind)} | {meta['unit']} | {default} | {_valid(f.name, meta, kind)} "
-                    f"| {users} | {meta['help']} |")
+
+def markdown_table() -> str:
+    """The ``[settings]`` tables of docs/scene-format.md: the common settings,
+    then each method's, with the key of its ``[settings.<method>]`` table and
+    its flat key."""
+    rows = ["| key | type | unit | default | valid | meaning |", "| --- | --- | --- | --- | --- | --- |"]
+    for d in common_declarations():
+        rows.append(f"| `{d.name}` | {_type_name(d.kind)} | {d.unit} | {_shown_default(d.default)} | {_valid(d)} "
+                    f"| {d.help} |")
+    for method in method_names():
+        own = method_declarations(method)
+        rows += ["", f"`[settings.{method}]`" + ("" if own else ": no settings of its own")]
+        if not own:
+            continue
+        rows += ["", "| key | flat key | type | unit | default | valid | meaning |",
+                 "| --- | --- | --- | --- | --- | --- | --- |"]
+        for d in own:
+            rows.append(f"| `{d.name}` | `{d.flat}` | {_type_name(d.kind)} | {d.unit} | {_shown_default(d.default)} "
+                        f"| {_valid(d)} | {d.help} |")
     return "\n".join(rows) + "\n"
 
 
-if __name__ == "__main__":  # pragma: no cover - regenerates the docs table
+if __name__ == "__main__":  # pragma: no cover - regenerates the docs table (the package registers the methods)
     print(markdown_table(), end="")

@@ -30,11 +30,10 @@ from ..api import check_finite
 from ..errors import InputError
 from ..gpu.camera import resized
 from ..imageio import encode_png, srgb8, write_files_atomically
-from ..methods import open_renderer
+from ..methods import get_method, open_renderer
 from ..methods.base import FrameImages
 from ..outputs import frame_files, timings_record, volume_overlay
 from ..scene.model import Scene, Settings
-from ..scene.settings import choices, declarations
 from .document import Placement, SceneDocument, checked_name
 
 # The page's panels (Figure 1 of the paper) and the image each shows.
@@ -61,22 +60,14 @@ class Frame:
 
 
 def preview_settings(s: Settings) -> Settings:
-    """The preview's settings: half the volume's cells per edge with steps in
-    proportion (light travels as far in metres, an eighth of the cells), a
-    quarter of the RSM's side (the static part injects every texel of the real
-    scene's maps: that injection was the largest part of an update after O
-    moved), and the methods' sample counts cut (dvct's cones to the next smaller
-    tiling, dir's VPLs to a quarter)."""
-    lpv = max(4, s.lpv_resolution // 2)
-    steps = round(s.propagation_steps * lpv / s.lpv_resolution)
-    cones = [c for c in choices(_kind("dvct_cones")) if c < s.dvct_cones]
-    return dataclasses.replace(s, lpv_resolution=lpv, propagation_steps=steps,
-                               rsm_resolution=max(16, s.rsm_resolution // 4),
-                               dvct_cones=cones[-1] if cones else s.dvct_cones, dir_vpls=max(1, s.dir_vpls // 4))
-
-
-def _kind(name: str):
-    return next(kind for f, _, kind in declarations() if f.name == name)
+    """The preview's settings: half the volume's cells per edge and a quarter of
+    the RSM's side (the static part injects every texel of the real scene's maps:
+    that injection was the largest part of an update after O moved), and what
+    the method's spec cuts of its own (``MethodSpec.preview``: fewer cones,
+    VPLs, steps in proportion)."""
+    common = dataclasses.replace(s, lpv_resolution=max(4, s.lpv_resolution // 2),
+                                 rsm_resolution=max(16, s.rsm_resolution // 4))
+    return common.replace(**get_method(s.method).preview(s, common))
 
 
 def scaled_camera(camera, factor: float):
@@ -288,7 +279,7 @@ class ViewerCore:
         stages = renderer.render_frame()
         images = renderer.images()
         check_finite(images)
-        record = timings_record(renderer.renderer, renderer.scene.settings, stages,
+        record = timings_record(renderer.gl_renderer, renderer.scene.settings, stages,
                                 {"static_ms": {"lpv_mu": round(renderer.static_ms, 4)}})
         write_files_atomically(target, frame_files(renderer.scene, renderer.grid, images, record))
         if self._full.frame is not None:

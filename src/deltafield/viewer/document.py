@@ -26,12 +26,12 @@ import numpy as np
 from pydantic import TypeAdapter, ValidationError
 
 from ..errors import InputError
-from ..methods.registry import unused_settings
 from ..scene import loader
-from ..scene.model import DirectionalLight, Scene, Settings, SpotLight
+from ..scene.model import DirectionalLight, Scene, SpotLight
 from ..scene.reading import object_transform, read_scene_text
-from ..scene.schema import FORMAT_VERSION, LightSpec, ObjectSpec, SceneSpec, SettingsSpec
-from ..scene.settings import declarations
+from ..scene.schema import FORMAT_VERSION, LightSpec, ObjectSpec, scene_spec_model
+from ..scene.settings import common_declarations, method_declarations, unused_settings
+from ..scene.settings_schema import settings_model
 
 # Every key of the schema that names a file, as (table, [index,] key) paths; a
 # saved scene lives in the output folder, so these are rewritten relative to it.
@@ -42,7 +42,6 @@ PATH_FIELDS = (("camera", "calibration"), ("camera", "from_marker", "image"), ("
 
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
 _LIGHT = TypeAdapter(LightSpec)
-_SETTING_DEFAULTS = {f.name: f.default for f, _, _ in declarations()}
 _UNION_TAGS = {"directional", "spot", "probe", "environment"}
 
 
@@ -129,7 +128,7 @@ class SceneDocument:
         self.base_dir = Path(os.path.abspath(base_dir))
         self.source = scene.source
         self.loaded = scene
-        spec = SceneSpec.model_validate(raw)
+        spec = scene_spec_model().model_validate(raw)
         self.light_specs = copy.deepcopy(raw["lights"])  # as the file gives them; changes replace entries
         self._light_groups = [self._build_light(i, light) for i, light in enumerate(spec.lights)]
         self.placements: list[Placement | None] = [None] * len(scene.synthetic)
@@ -137,6 +136,7 @@ class SceneDocument:
         self.synthetic = list(scene.synthetic)
         self.real = list(scene.real)
         self.settings = scene.settings
+        self._own_settings: dict = {}  # method -> its own settings when last left, for a switch back
         self.albedo_from_photo = scene.albedo_from_photo
         self._baked_albedos: dict[int, list[float]] = {}  # real index: albedo the photo gave
         # Bumped by each accepted change: a renderer compares them with the ones it has.
@@ -158,7 +158,7 @@ class SceneDocument:
     def from_dict(cls, raw: dict, base_dir: str | Path, source: str) -> "SceneDocument":
         """A scene given as the TOML file's tables (the built-in demo)."""
         try:
-            spec = SceneSpec.model_validate(raw)
+            spec = scene_spec_model().model_validate(raw)
         except ValidationError as exc:
             raise InputError(f"{source}: {describe('', exc)}") from None
         return cls(raw, loader.build_scene(spec, Path(base_dir), source), Path(base_dir))
@@ -258,14 +258,21 @@ class SceneDocument:
     def set_settings(self, **values) -> bool:
         """Change settings (by name); checked by the ``[settings]`` schema, and a
         setting the method does not read is refused. False where nothing changed."""
-        merged = dataclasses.asdict(self.settings) | values
+        merged = self.settings.flat() | values
         try:
-            spec = SettingsSpec.model_validate(merged)
+            spec = settings_model().model_validate(merged)
         except ValidationError as exc:
             raise InputError(describe("settings", exc)) from None
         for name in unused_settings(spec.method, [n for n in values if n != "method"]):
             raise InputError(f"settings.{name}: the {spec.method} method does not read it")
-        settings = Settings(**spec.model_dump())
+        base = self.settings
+        if spec.method != base.method and spec.method in self._own_settings:  # back to a method: as it was left
+            base = dataclasses.replace(base, method=spec.method, method_settings=self._own_settings[spec.method])
+        try:
+            settings = base.replace(**values)
+        except ValueError as exc:  # a rule between the method's settings
+            raise InputError(f"settings: {exc}") from None
+        self._own_settings[self.settings.method] = self.settings.method_settings
         if settings == self.settings:
             return False
         self.settings = settings
@@ -311,15 +318,26 @@ class SceneDocument:
     # -- the scene file ------------------------------------------------------------
     def saved_settings(self) -> dict:
         """``[settings]``: the method, and each setting it reads that differs from
-        its default or that the file gave."""
-        given = set(self.raw.get("settings", {}))
-        values = dataclasses.asdict(self.settings)
-        method = values["method"]
-        out = {"method": method} if method != _SETTING_DEFAULTS["method"] or "method" in given else {}
-        for name, value in values.items():
-            if name != "method" and not unused_settings(method, [name]) and \
-                    (value != _SETTING_DEFAULTS[name] or name in given):
-                out[name] = value
+        its default or that the file gave; the method's own by flat key, or in its
+        ``[settings.<method>]`` table where the file has one (as a dict there)."""
+        given = self.raw.get("settings", {})
+        method = self.settings.method
+        in_table = isinstance(given.get(method), dict)
+        table_given = set(given[method]) if in_table else set()
+        out, own = {}, {}
+        for d in common_declarations():
+            value = getattr(self.settings, d.name)
+            if value != d.default or d.name in given:
+                out[d.name] = value
+        for d in method_declarations(method):
+            value = getattr(self.settings.method_settings, d.name)
+            if value != d.default or d.flat in given or d.name in table_given:
+                if in_table:
+                    own[d.name] = value
+                else:
+                    out[d.flat] = value
+        if own:
+            out[method] = own
         return out
 
     def to_toml(self, out_dir: str | Path) -> str:
@@ -359,7 +377,13 @@ class SceneDocument:
             for key in [k for k in table if k not in settings]:
                 del table[key]
             for key, value in settings.items():
-                if table.get(key) != value:
+                if isinstance(value, dict) and isinstance(table.get(key), dict):  # the method's own table
+                    for name in [k for k in table[key] if k not in value]:
+                        del table[key][name]
+                    for name, own in value.items():
+                        if table[key].get(name) != own:
+                            table[key][name] = own
+                elif table.get(key) != value:
                     table[key] = value
         elif settings:
             doc["settings"] = settings

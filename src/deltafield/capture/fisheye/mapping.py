@@ -1,59 +1,17 @@
 """Light-probe lens models: the world direction each pixel of a probe image sees.
 
-Two kinds of probe image are understood: a fisheye photo (five lens models) and an
-equirectangular (latitude-longitude) panorama. For both, a pixel first maps to a unit
-direction in the probe's *local* frame, and one 3x3 rotation (possibly with a mirror)
-takes it into the world (right-handed, metres, +y up).
+Two kinds of probe image are understood: a fisheye photo (equidistant, equisolid,
+stereographic, orthographic, and ``opencv``: cv2.fisheye's model, inverted exactly) and an
+equirectangular (latitude-longitude) panorama. For both, a pixel (SCHEMA.md's convention:
+column ``u``, row ``v``, pixel (i, j) centred at (u, v) = (i, j)) first maps to a unit
+direction in the probe's *local* frame (fisheye: the OpenCV camera frame, x right, y down,
+z = optical axis; latlong: SCHEMA.md's environment frame), and one 3x3 rotation, possibly
+with a mirror, takes it into the world (right-handed, metres, +y up):
+``d_world = Ry(rotate_deg) @ camera_to_world @ Mx @ d_local``.
 
-Pixel convention (as SCHEMA.md): column ``u``, row ``v`` (row 0 at the top); pixel (i, j)
-has its centre at (u, v) = (i, j) and covers [i-0.5, i+0.5] x [j-0.5, j+0.5].
-
-Fisheye models (local frame = the OpenCV camera frame: x right, y down, z = optical axis)
--------------------------------------------------------------------------------------------
-``dx = u - cx``, ``dy = v - cy``, ``r = hypot(dx, dy)``, ``phi = atan2(dy, dx)``, and with
-``R90`` the image radius of theta = 90 degrees (``rho = r / R90``):
-
-=================  =====================  ========================  =================
-model              r(theta)               f from R90                theta(rho)
-=================  =====================  ========================  =================
-equidistant        r = f theta            f = R90 / (pi/2)          theta = rho pi/2
-equisolid          r = 2 f sin(theta/2)   f = R90 / sqrt(2)         2 asin(rho/sqrt 2)
-stereographic      r = 2 f tan(theta/2)   f = R90 / 2               2 atan(rho)
-orthographic       r = f sin(theta)       f = R90                   asin(rho)
-=================  =====================  ========================  =================
-
-``d_local = (sin theta cos phi, sin theta sin phi, cos theta)``. A pixel point with
-``r > R90`` is outside the image circle (outside the lens's front hemisphere).
-
-``opencv`` is cv2.fisheye's model with K = [[fx, s, cx], [0, fy, cy], [0, 0, 1]] and
-D = (k1, k2, k3, k4): ``y' = (v - cy) / fy``, ``x' = (u - cx - s y') / fx``,
-``theta_d = hypot(x', y')``, ``phi = atan2(y', x')`` and theta solves
-``theta_d = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8)`` (the polynomial
-must increase; where it stops increasing before 90 degrees, that angle bounds the circle).
-This is exactly the inverse of ``cv2.fisheye.projectPoints``.
-
-Latitude-longitude (local frame = the environment frame of SCHEMA.md)
---------------------------------------------------------------------
-W columns, H rows: column u is centred at ``phi = 2 pi (u + 0.5) / W``, row v sits at
-``theta = pi v / (H - 1)`` (row 0 = zenith, row H-1 = nadir; theta is clamped to [0, pi]
-at the half rows beyond them) and
-``d_local = (sin theta sin phi, cos theta, -sin theta cos phi)``. The whole sphere is seen.
-
-Local -> world
---------------
-``d_world = Ry(rotate_deg) @ camera_to_world @ Mx @ d_local`` where
-
-* ``Mx = diag(-1, 1, 1)`` when ``mirror`` is set (the image is read as if flipped
-  left-right, e.g. a photo of a mirror ball or a horizontally flipped export), else I;
-* ``camera_to_world`` has the local axes as its columns. Default for fisheye models: the
-  SCHEMA.md probe looking straight up, ``[[1,0,0],[0,0,1],[0,-1,0]]`` (image x = world +x,
-  image y (down) = world -z, optical axis = world +y). Default for latlong: identity;
-* ``Ry(a) = [[cos a, 0, sin a], [0, 1, 0], [-sin a, 0, cos a]]``: a right-handed turn
-  about world +y; positive angles turn +z towards +x (+x towards -z). It is the same
-  convention as the environment light's ``rotation_deg`` in SCHEMA.md, so a latlong probe
-  with ``rotate_deg = a`` agrees with that environment rotated by a.
-
-Solid angles are in :mod:`.solid_angle`.
+Each model's r(theta), the defaults of ``camera_to_world`` and the convention of
+``rotate_deg`` (the environment light's ``rotation_deg``): docs/probe.md, "Pixel -> world
+direction". Solid angles are in :mod:`.solid_angle`.
 """
 
 from __future__ import annotations

@@ -1,18 +1,14 @@
 """Per-pixel solid angle, direction and angular size of a probe image.
 
-Solid angle
------------
 Every pixel is cut into s x s sub-cells. A fisheye sub-cell's solid angle is the area of
 the spherical quadrilateral through the directions of its four corners (two spherical
-triangles, Van Oosterom & Strackee). Corners outside the image circle are moved onto the
-circle at the same azimuth (theta clamped to its maximum), so sub-cells straddling the rim
-keep only their inside part and sub-cells fully outside get 0. Because neighbouring cells
-share corners, these areas tile the sphere without gaps or overlaps: over a whole image
-circle they sum to exactly 2 pi (the geodesic polygon through the clamped border corners
-is the 90-degree great circle itself), whatever the lens distortion. A latlong sub-cell's
-area is analytic, ``dphi (cos theta_top - cos theta_bottom)``, and the image sums to 4 pi.
-A sub-cell is dropped when the world elevation of its centre is below the minimum
-elevation (elevation = asin(d_world.y)).
+triangles, Van Oosterom & Strackee), corners outside the image circle moved onto it at the
+same azimuth; neighbouring cells share corners, so the areas tile the sphere without gaps
+or overlaps and a whole image circle sums to exactly 2 pi, whatever the lens distortion. A
+latlong sub-cell's area is analytic, ``dphi (cos theta_top - cos theta_bottom)``, and the
+image sums to 4 pi. A sub-cell is dropped when the world elevation of its centre
+(asin(d_world.y)) is below the minimum elevation. Why, and how many sub-cells:
+docs/probe.md, "Solid angle of a pixel".
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 // Two-band real spherical harmonics: the one convention every pass uses.
-// Mirrors deltafield/oracle/sh.py (checked by tests/test_gpu.py).
+// Mirrors deltafield/gpu/sh.py (checked by tests/test_gpu.py).
 // Coefficient order in every vec4: (Y0, Yx, Yy, Yz), positive sign, no
 // Condon-Shortley phase. An LPV cell stores the intensity (W/sr) of the light
 // passing through it as a function of the direction that light travels.

@@ -34,7 +34,8 @@ class CompositePass(RenderPass):
              "remap": "photo pixel -> pinhole pixel (lens distortion)", "grid": "LPVGrid (volumes)",
              "delta": "SHVolumes of the delta, triples (what real surfaces read, the indirect part); or None",
              "lpv_mu": "SHVolumes of the LPV of mu (lights O); or None",
-             "settings": "Settings (lookup offset, exposure)"}
+             "lookup_offset_cells": "where receivers read the volumes, along their normal (cells; volume variants)",
+             "exposure": "multiplies every output radiance"}
     writes = {"radiance": "framebuffer of the output target"}
     options = {"variant": "CompositeVariant", "panel": "a key of PANELS"}
 
@@ -52,7 +53,8 @@ class CompositePass(RenderPass):
         return colour_target(self.ctx, size, "composite")
 
     def run(self, *, background, gbuffer, direct_irradiance, direct_irradiance_mu, remap, grid, delta, lpv_mu,
-            settings, radiance, variant: CompositeVariant, panel: str) -> None:
+            lookup_offset_cells: float | None, exposure: float, radiance, variant: CompositeVariant,
+            panel: str) -> None:
         import moderngl
 
         prog, vao = self._program(variant)
@@ -72,8 +74,8 @@ class CompositePass(RenderPass):
         bind_textures(prog, samplers)
         grid.set_uniforms(prog)
         if "u_lookup_offset_cells" in prog:
-            prog["u_lookup_offset_cells"].value = float(settings.lookup_offset_cells)
-        prog["u_exposure"].value = float(settings.exposure)
+            prog["u_lookup_offset_cells"].value = float(lookup_offset_cells)
+        prog["u_exposure"].value = float(exposure)
         prog["u_mode"].value = PANELS[panel]
         prog["u_gbuffer_size"].value = gbuffer.size
         vao.render(moderngl.TRIANGLES, vertices=3)

@@ -17,8 +17,8 @@ from functools import cache
 
 import numpy as np
 
-from ...oracle.cones import cone_set
 from .. import programs
+from ..cones import cone_set
 from .base import RenderPass, bind_textures, colour_target
 
 MAX_CONES = 64  # as common/cones.glsl
@@ -80,7 +80,7 @@ class ConeGatherPass(RenderPass):
              "volumes": "ConeVolumes: their packs (extinction of the real scene and O, emission of the real "
                         "scene, the delta and O) and the prefiltered environment"}
     writes = {"targets": "GatherTargets: added to the direct irradiance, and alone"}
-    options = {"cone_count": "cones per receiver (oracle.cones.CONE_COUNTS)",
+    options = {"cone_count": "cones per receiver (gpu.cones.CONE_COUNTS)",
                "start_cells": "where cones start, in cells from the surface",
                "object_opacity": "how O's cells are read: extinction or coverage (settings.dvct_object_opacity)",
                "first_object_id": "the G-buffer ids from here on are O's (its receivers take E_rho)"}

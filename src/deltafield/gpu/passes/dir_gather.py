@@ -16,6 +16,7 @@ from .base import RenderPass, bind_textures, colour_target
 
 # Floats per VPL in the buffer: (position, area), (normal, tested), (flux, 0).
 VPL_FLOATS = 12
+VPL_SETS = 3  # the buffer's sets: delta, blocked, object
 
 
 class DIRGatherPass(RenderPass):
@@ -44,7 +45,7 @@ class DIRGatherPass(RenderPass):
 
     def make_buffer(self, max_vpls: int):
         """Room for a delta, a blocked and an object set of ``max_vpls`` each."""
-        buf = self.ctx.buffer(reserve=3 * max_vpls * VPL_FLOATS * 4)
+        buf = self.ctx.buffer(reserve=VPL_SETS * max_vpls * VPL_FLOATS * 4)
         buf.label = "dir.vpls"
         return buf
 

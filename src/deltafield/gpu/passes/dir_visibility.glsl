@@ -1,5 +1,5 @@
 // VPL visibility against O for the DIR gather (dir_visibility = "object";
-// methods/dir.py: transmittance_numpy is the oracle). O's opacity volume on the
+// oracle/dir.py: transmittance_numpy is the oracle). O's opacity volume on the
 // LPV grid is read as coverage: a step of one cell lets 1 - alpha through, so a
 // step of dt lets (1 - alpha)^(dt / cell) through (alpha trilinear).
 #include "common/volume.glsl"

@@ -13,9 +13,23 @@ Two passes, two variants of one shader (the define ``DELTA_MODE``):
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from .. import programs
 from ..lpv import Atlas, LPVGrid
 from .base import RenderPass, bind_textures
+
+
+@dataclass(frozen=True)
+class InjectionOffsets:
+    """Where the injection puts its points, in cells along the surface normal:
+    the VPLs, and the arriving (direct) light at the distance its surface's own
+    lookup reads; ``direct_rho_term`` False drops rho's direct term (the
+    ``mu_only`` injection). The variants without direct terms read only the first."""
+
+    vpl_offset_cells: float
+    lookup_offset_cells: float
+    direct_rho_term: bool
 
 
 class _Injection:
@@ -27,7 +41,7 @@ class _Injection:
                                      {"DELTA_MODE": int(delta), "OBJECT_SPLIT": int(object_split)})
         self.vao = ctx.vertex_array(self.prog, [])
 
-    def begin(self, rsm_a, rsm_b, grid: LPVGrid, settings, atlas: Atlas):
+    def begin(self, rsm_a, rsm_b, grid: LPVGrid, offsets: InjectionOffsets, atlas: Atlas):
         """Bind everything but the draw: rsm_a as the shader's rho, rsm_b as its mu."""
         import moderngl
 
@@ -44,9 +58,9 @@ class _Injection:
         grid.set_uniforms(prog)
         prog["u_rsm_resolution"].value = rsm_a.resolution
         # A variant without direct terms (OBJECT_SPLIT) has no use for the last two.
-        for name, value in (("u_vpl_offset_cells", float(settings.vpl_offset_cells)),
-                            ("u_lookup_offset_cells", float(settings.lookup_offset_cells)),
-                            ("u_direct_rho_term", settings.direct_injection == "two_step")):
+        for name, value in (("u_vpl_offset_cells", float(offsets.vpl_offset_cells)),
+                            ("u_lookup_offset_cells", float(offsets.lookup_offset_cells)),
+                            ("u_direct_rho_term", bool(offsets.direct_rho_term))):
             if name in prog:
                 prog[name].value = value
         prog["u_atlas_tiles"].value = atlas.tiles
@@ -67,7 +81,7 @@ class InjectPass(RenderPass):
     name = "inject"
     reads = {"rsm_rho": "RSMTargets of the real scene with O", "rsm_mu": "RSMTargets of the real scene alone",
              "texel_list": "CompactPass's list for this RSM pair", "grid": "LPVGrid",
-             "settings": "Settings (offsets, direct_injection)"}
+             "offsets": "InjectionOffsets"}
     writes = {"atlas": "Atlas, added to (cleared by the caller)"}
     options = {"first_object_id": "None: the DLPV's delta; an id: O's VPLs apart from the others"}
 
@@ -81,13 +95,13 @@ class InjectPass(RenderPass):
         direct terms, or (split) their VPLs alone."""
         return 4 if first_object_id is None else 2
 
-    def run(self, *, rsm_rho, rsm_mu, texel_list, grid: LPVGrid, settings, atlas: Atlas,
+    def run(self, *, rsm_rho, rsm_mu, texel_list, grid: LPVGrid, offsets: InjectionOffsets, atlas: Atlas,
             first_object_id: float | None = None) -> None:
         import moderngl
 
         injection = self.injections[first_object_id is not None]
         texel_list.texels.bind_to_storage_buffer(3)
-        injection.begin(rsm_rho, rsm_mu, grid, settings, atlas)
+        injection.begin(rsm_rho, rsm_mu, grid, offsets, atlas)
         if first_object_id is not None:
             injection.prog["u_first_object_id"].value = float(first_object_id)
         injection.vao.render_indirect(texel_list.draw_command, moderngl.POINTS, count=1)
@@ -98,17 +112,17 @@ class InjectFieldPass(RenderPass):
     """A whole field: every texel of one RSM, positive (the LPV of mu)."""
 
     name = "inject_field"
-    reads = {"rsm": "RSMTargets", "grid": "LPVGrid", "settings": "Settings (offsets)"}
+    reads = {"rsm": "RSMTargets", "grid": "LPVGrid", "offsets": "InjectionOffsets"}
     writes = {"atlas": "Atlas, added to (cleared by the caller)"}
 
     def __init__(self, ctx):
         super().__init__(ctx)
         self.injection = _Injection(ctx, delta=False)
 
-    def run(self, *, rsm, grid: LPVGrid, settings, atlas: Atlas) -> None:
+    def run(self, *, rsm, grid: LPVGrid, offsets: InjectionOffsets, atlas: Atlas) -> None:
         import moderngl
 
         # The shader reads its one RSM as "rho"; "mu" is never read in this variant.
-        self.injection.begin(rsm, rsm, grid, settings, atlas)
+        self.injection.begin(rsm, rsm, grid, offsets, atlas)
         self.injection.vao.render(moderngl.POINTS, vertices=2 * rsm.resolution ** 2)
         self.injection.end()

@@ -6,7 +6,7 @@
 // The transfer matrices of the 6 directions share 5 numbers (by symmetry): for
 // light travelling along +k, M = e*I except M[0][0] = a, M[0][k] = b,
 // M[k][0] = c, M[k][k] = d; along -k, b and c change sign. propagate.py
-// extracts them from oracle/sh.py's matrices and checks that structure.
+// extracts them from gpu/sh.py's matrices and checks that structure.
 layout(local_size_x = LOCAL_X, local_size_y = LOCAL_Y, local_size_z = LOCAL_Z) in;
 
 uniform float u_a, u_b, u_c, u_d, u_e;

@@ -7,8 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...oracle import sh
-from .. import programs
+from .. import programs, sh
 from ..lpv import SHVolumes
 from .base import RenderPass
 

@@ -1,74 +1,18 @@
-"""Differential Instant Radiosity (Knecht et al. 2010), the baseline the DLPV
-paper argues against: N virtual point lights (VPLs), gathered per pixel.
+"""``dir``: Differential Instant Radiosity (Knecht et al. 2010), the baseline
+the DLPV paper argues against: ``dr``'s direct delta plus N virtual point
+lights (VPLs) sampled from the lights' RSMs and gathered per pixel.
 
-One frame:
-
-    gbuffer     as DLPV
-    per light:  rsm (rho, mu); shade (direct light with rho's and mu's shadow
-                maps, as ``dr``); read the two RSMs back to the CPU
-    sample      N VPLs by flux, stratified, fixed seed (CPU, NumPy)
-    gather      per pixel, sum of the VPLs (GPU, dir_gather.frag.glsl)
-    composite   ``dr``'s composite: real surfaces get
-                background + albedo * (E_rho - E_mu + E_vpl) / pi, O gets
-                albedo / pi * (E_direct + E_vpl)
-
-The VPLs, two sets of N each (three with visibility, below):
-
-* the **delta set** lights the real surfaces. Its pool is every RSM texel whose
-  object id differs between rho and mu (the texels of O's footprint in the
-  light's view): rho's texel is a VPL of + its flux, mu's a VPL of - its flux.
-  A texel identical in both would add the same VPL with both signs; without
-  VPL visibility it cancels exactly and is left out of the pool (as the DLPV's
-  compaction does; with visibility it is the blocked set's). So "no O" gives exactly zero VPLs and zero delta.
-* the **object set** lights O: its pool is every texel of rho's RSM (the real
-  surfaces' bounce and O's own), all positive.
-
-Sampling is by the texel's flux (mean of RGB), stratified along the CDF:
-u_k = (k + xi_k) / N, xi_k from a generator with a fixed seed, so the same frame
-gives the same VPLs and the same image; a VPL landing on texel i carries
-Phi_i / (N p_i). It is done on the CPU after reading the RSMs back (a baseline:
-about six rgba32f textures of rsm_resolution^2 per light per frame); the time of
-the read-back and the sampling is counted in the ``inject`` stage, by the wall
-clock. The gather is GPU work, counted in ``composite``.
-
-Radiometry as docs/design.md section 3: VPL intensity Phi / pi max(0, n . w),
-irradiance I cos_r / r^2, with r^2 replaced by r^2 + A / pi (A: the surface area
-the VPL stands for), the on-axis irradiance of a Lambertian disk of area A with
-the VPL's flux: exact far away, the exitance Phi / A at r = 0. A texel's area is
-its footprint on the surface, (texel area perpendicular to the light) / cos_in,
-with cos_in clamped at ``MIN_COS_AREA``; a VPL standing for 1 / (N p_i) texels
-has that many times the area (never less than one texel's).
-
-VPL visibility (``dir_visibility``): with "none" (the default) a VPL lights
-every receiver in its hemisphere, through O and through the real surfaces, so
-the bounce O blocks is not there. With "object" (Knecht et al. test VPL
-visibility with imperfect shadow maps; here against O alone, since the real
-scene's own visibility is in the photo for both rho and mu) each VPL's light
-is weighted by T, its transmittance through O along the segment to the
-receiver: a march through O's opacity volume on the LPV grid (dvct's
-voxelization, ``gpu/occlusion.py``, filled inside, read as coverage: a step of
-dt lets (1 - alpha)^(dt / cell) through; :func:`transmittance_numpy` is the
-oracle of ``dir_visibility.glsl``). Per set:
-
-* delta set: rho's VPLs are all on O, and O's own light is not blocked by O
-  (as dvct: it leaves O's surface outwards, and the VPL's cosine already keeps
-  it off O's far side); mu's (-) are not tested either, mu has no O. So the
-  delta set is gathered as without visibility;
-* blocked set (real receivers, a third N VPLs): mu's texels on real surfaces
-  lit in both rho and mu (the pool's complement of the delta's), weighted by
-  T - 1: the real bounce O blocks between real surfaces;
-* object set: the real surfaces' VPLs weighted by T, O's cells within
-  ``OBJECT_SKIP_CELLS`` of the receiver left out (a trilinear sample there
-  reads the receiver's own cells); O's own VPLs untested, as above.
-
-Measured (examples/bunny_corner_synth and teapot_desk_synth, 1024 VPLs): testing O's own VPLs too,
-with O's cells within 2 cells of the VPL left out, gave a relative delta error
-of 0.187 / 0.264 (bunny / teapot) against 0.175 / 0.252 untested.
-
-T is exactly 1 where the segment misses the box of O's non-empty cells (grown
-by the half cell trilinear filtering reaches): the march is bounded to the
-segment's part inside it, one cell a step, and stops below T = 0.01. So "no O"
-still gives exactly zero delta, and VPLs far from O cost one box test.
+Per light, after ``dr``'s shade, its two RSMs are read back (:func:`rsm_pools`);
+after the lights, the VPL sets are drawn by flux, stratified with a fixed seed
+(:func:`sample_vpls`), and gathered on the GPU (``dir_gather.frag.glsl``): the
+delta set (rho's texels where the object id differs from mu's, +, and mu's, -)
+lights the real surfaces, the object set (rho's texels) lights O; with
+``dir_visibility = "object"`` each VPL's light is weighted by its transmittance
+through O (:class:`ObjectOcclusion`; ``oracle/dir.py`` is the shaders' oracle)
+and a third, blocked set adds the real bounce O blocks. The read-back and the
+sampling are CPU work, timed by the wall clock in the ``inject`` stage; the
+gather counts in ``composite``. docs/radiometry.md, "Differential Instant
+Radiosity", has the radiometry and the sets; docs/evaluation.md measures it.
 """
 
 from __future__ import annotations
@@ -79,17 +23,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ... import limits
 from ...errors import InputError
+from ...gpu.cones import coverage
 from ...gpu.occlusion import fill_enclosed, object_opacity
-from ...gpu.passes.dir_gather import VPL_FLOATS, DIRGatherPass
-from ...oracle.cones import coverage
-from ...oracle.cones import sample as sample_volume
+from ...gpu.passes.dir_gather import VPL_FLOATS, VPL_SETS, DIRGatherPass
+from ...limits import MethodCost
 from ...scene.model import DirectionalLight
 from ..base import STAGES, read_rgb
 from ..dr.renderer import DRRenderer
-from ..registry import register
-
-MAX_VPLS = 4096
+from . import MAX_VPLS
 SEED = 20100916  # fixed: the same frame always gets the same VPLs
 # Footprint of a texel on a surface grazed by the light: A_t / max(cos_in, this).
 MIN_COS_AREA = 0.1
@@ -98,9 +41,6 @@ VISIBILITIES = ("none", "object")
 # trilinear sample reads cells up to one cell away, and the surface lies anywhere
 # in its cell (dvct's cones start two cells off the surface for the same reason).
 OBJECT_SKIP_CELLS = 2.0
-# As dir_visibility.glsl: the march stops below this transmittance, and takes at most this many steps.
-MARCH_T_MIN = 0.01
-MAX_MARCH_STEPS = 1024
 
 
 @dataclass
@@ -164,17 +104,17 @@ class TexelPool:
 
 
 def visibility(settings) -> str:
-    """``settings.dir_visibility``, checked (settings made in code bypass the scene schema)."""
-    v = settings.dir_visibility
+    """``dir_visibility``, checked (settings made in code bypass the scene schema)."""
+    v = settings.method_settings.visibility
     if v not in VISIBILITIES:
         raise InputError(f"--dir-visibility: must be one of {', '.join(VISIBILITIES)}, got {v!r}")
     return v
 
 
 def vpl_count(settings) -> int:
-    """``settings.dir_vpls``, checked against 1..4096 (settings made in code
+    """``dir_vpls``, checked against 1..MAX_VPLS (settings made in code
     bypass the scene schema)."""
-    n = settings.dir_vpls
+    n = settings.method_settings.vpls
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= int(n) <= MAX_VPLS:
         raise InputError(f"--dir-vpls: must be an integer in 1..{MAX_VPLS}, got {n!r}")
     return int(n)
@@ -306,10 +246,6 @@ class ObjectOcclusion:
             self.texture.release()
 
 
-@register("dir", settings=("dir_vpls", "dir_visibility", "environment_lights"),
-          help="differential instant radiosity (Knecht et al. 2010): dr's shadows plus dir_vpls VPLs "
-               "sampled from the RSMs, gathered per pixel, without VPL visibility or (dir_visibility) with "
-               "visibility against O")
 class DIRRenderer(DRRenderer):
     """``dr``'s G-buffer, RSMs, shadow-mapped direct terms and composite, with
     the gathered VPL light added to the direct irradiance."""
@@ -318,6 +254,22 @@ class DIRRenderer(DRRenderer):
         vpl_count(scene.settings)  # before any GL object exists
         visibility(scene.settings)
         super().__init__(scene, ctx)
+
+    @classmethod
+    def cost(cls, scene) -> MethodCost:
+        s, cam = scene.settings, scene.camera
+        pixels, texels, cells = cam.width * cam.height, s.rsm_resolution ** 2, s.lpv_resolution ** 3
+        with_object = s.method_settings.visibility == "object"
+        coverage_bytes = cells * limits.F32 if with_object else 0
+        sets = 3 if with_object else 2  # delta, (blocked,) object
+        return MethodCost(
+            gpu={"dir: VPLs (delta, blocked, object sets), gather, O's coverage":
+                 VPL_SETS * MAX_VPLS * VPL_FLOATS * limits.F32 + pixels * limits.RGBA32F + coverage_bytes},
+            host={"dir: texel pools of every light":
+                  limits.HOST_PER_DIR_TEXEL_LIGHT * texels * limits.light_count(scene)},
+            per_texel_light_s=limits.S_PER_READ_BACK_TEXEL,
+            gather_s=pixels * sets * s.method_settings.vpls * limits.S_PER_PIXEL_VPL,
+            needs=(limits.volume_texture_need(s.lpv_resolution),) if with_object else ())
 
     def set_up_method(self) -> None:
         self.vpls = vpl_count(self.scene.settings)
@@ -362,12 +314,12 @@ class DIRRenderer(DRRenderer):
         self._pools = []
         self.detail = {"readback_ms": 0.0, "sampling_ms": 0.0}
 
-    def light_passes(self, stage, index, light, view) -> None:
-        super().light_passes(stage, index, light, view)
+    def light_passes(self, stage, index, light, view, maps) -> None:
+        super().light_passes(stage, index, light, view, maps)
         # The read-back is CPU work: the wall clock, counted in "inject".
         self.ctx.finish()
         start = time.perf_counter()
-        self._pools.append(rsm_pools(self.rsm_rho, self.rsm_mu, light, view, bool(self.synthetic),
+        self._pools.append(rsm_pools(maps.rho, maps.mu, light, view, bool(self.synthetic),
                                      self.wants_blocked_set, len(self.real) + 1))
         self.detail["readback_ms"] += (time.perf_counter() - start) * 1e3
 
@@ -411,61 +363,3 @@ class DIRRenderer(DRRenderer):
             obj.release()
         if self.occlusion is not None:
             self.occlusion.release()
-
-
-def gather_numpy(vpls: VPLSet, position: np.ndarray, normal: np.ndarray, occlusion: ObjectOcclusion | None = None,
-                 receiver_on_object: bool = False, blocked: bool = False) -> np.ndarray:
-    """The oracle of dir_gather.frag.glsl: irradiance (..., 3) at receivers of
-    one set; with ``occlusion`` each VPL's weighted by its transmittance T
-    (``blocked``: by T - 1, the blocked set's weight)."""
-    pos = np.asarray(position, dtype=np.float64).reshape(-1, 3)
-    nrm = np.asarray(normal, dtype=np.float64).reshape(-1, 3)
-    e = np.zeros_like(pos)
-    for k in range(len(vpls)):
-        d = pos - vpls.position[k]
-        r2 = np.einsum("ij,ij->i", d, d)
-        w = d / np.sqrt(np.maximum(r2, 1e-30))[:, None]
-        geometry = np.maximum(w @ vpls.normal[k], 0.0) * np.maximum(-np.einsum("ij,ij->i", nrm, w), 0.0)
-        weight = np.ones(len(pos))
-        if occlusion is not None and vpls.tested[k]:
-            skip = occlusion.skip_m if receiver_on_object else 0.0
-            weight = np.array([transmittance_numpy(occlusion, vpls.position[k], p, skip_b=skip)
-                               if g > 0 else 1.0 for p, g in zip(pos, geometry)])
-        if blocked:
-            weight = weight - 1.0
-        e += vpls.flux[k] * (geometry * weight / (np.pi * r2 + vpls.area[k]))[:, None]
-    return e.reshape(np.shape(position))
-
-
-def transmittance_numpy(occlusion: ObjectOcclusion, a, b, skip_a: float = 0.0, skip_b: float = 0.0) -> float:
-    """The oracle of dir_visibility.glsl's segment_transmittance: O's
-    transmittance from a to b, O's cells within skip_a of a and skip_b of b left out."""
-    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    lo, hi = occlusion.lo_world, occlusion.hi_world
-    if np.any(np.minimum(a, b) > hi) or np.any(np.maximum(a, b) < lo):
-        return 1.0
-    length = float(np.linalg.norm(b - a))
-    if length <= 0.0:
-        return 1.0
-    direction = (b - a) / length
-    t_lo, t_hi = skip_a, length - skip_b
-    for i in range(3):
-        if abs(direction[i]) < 1e-12:
-            continue
-        t0, t1 = (lo[i] - a[i]) / direction[i], (hi[i] - a[i]) / direction[i]
-        t_lo, t_hi = max(t_lo, min(t0, t1)), min(t_hi, max(t0, t1))
-    if t_hi <= t_lo:
-        return 1.0
-    grid = occlusion.grid
-    s = grid.cell_size_m
-    steps = min(max(int(np.ceil((t_hi - t_lo) / s)), 1), MAX_MARCH_STEPS)
-    dt = (t_hi - t_lo) / steps
-    levels = [occlusion.coverage.astype(np.float64)]
-    t = 1.0
-    for i in range(steps):
-        cell = (a + (t_lo + (i + 0.5) * dt) * direction - grid.origin_world) / s
-        alpha = float(sample_volume(levels, cell, 0.0))
-        t *= (1.0 - alpha) ** (dt / s)
-        if t < MARCH_T_MIN:
-            break
-    return t

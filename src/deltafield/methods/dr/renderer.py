@@ -11,17 +11,15 @@ from __future__ import annotations
 
 from ...gpu.passes.composite import CompositeVariant
 from ..base import Renderer
-from ..registry import register
 
 
-@register("dr", settings=("environment_lights",), help="differential rendering: the direct delta from shadow maps only (shadows, no bounce)")
 class DRRenderer(Renderer):
     composite_variant = CompositeVariant(receiver_volume=False, shadow_mapped_delta=True, object_volume_light=False)
     keeps_light_side = True
 
-    def camera_side(self, stage, index, light, view):
+    def camera_side(self, stage, index, light, view, maps):
         with stage("composite"):
-            self.shade(light, view, self.gbuffer, rho=True, mu=True, clear=index == 0)
+            self.shade(light, view, maps, self.gbuffer, rho=True, mu=True, clear=index == 0)
 
     def relight_real_scene(self, gbuffer_mu):
         # The shadow-mapped direct delta, now at the surfaces O hid.

@@ -1,79 +1,40 @@
-"""``dvct``: delta voxel cone tracing, the default method (docs/evaluation.md
-measures it; docs/radiometry.md, "Delta cone tracing", has its radiometry).
+"""``dvct``: delta voxel cone tracing, the default method: ``dr``'s direct
+delta (shadow maps, soft for a light with an angular radius) and the indirect
+delta gathered at every receiver by cones through volumes on the volume's grid.
 
-The direct delta is ``dr``'s (shadow maps, soft for a light with an angular
-radius). The indirect delta is gathered at every receiver by cones through
-volumes on the LPV grid (``oracle/cones.py`` has the radiometry and is the
-tests' oracle):
-
-* the real scene's extinction, voxelized from the real meshes once, and O's
-  cells, filled inside, read by coverage or extinction (``dvct_object_opacity``);
-* the real scene's emission: the VPLs of mu's RSMs, and an environment's surfels,
-  and (``dvct_real_bounces`` 2) their light gathered once more at real surfels,
-  built once with the lights (``build_static``); or, with ``dvct_real_radiance
-  = "photo"``, the photo's radiance where the camera sees (``photo_radiance``);
-* the delta's emission: the RSM texels that differ between rho and mu, O's lit
-  surface + and the real surface O shadows - (compacted and injected each
-  frame, not propagated), O's own apart: its light leaves O's surface outwards
-  and O's cells must not block it.
-
-The cones read them packed (``cone_pack``: band-1 emission and extinction, with
-mip chains). Each cone is marched once for rho and mu together; real receivers
-get the difference, so the bounce O blocks between real surfaces, the bounce it
-removes and its own bounce are all there; O's receivers get rho's gather. An
-environment light's compact sources become shadow-mapped lights
-(``split_environment``); the rest is where the cones end, its bounce from
-surfels lit by the same cones. The gather runs at about one pixel per volume
-cell on screen (``gather_scale``) and is upsampled by depth and normal.
+Its parts: the RSM injection (per light, the texels that differ between rho and
+mu, O's own VPLs apart: their light leaves O outwards and O's cells must not
+block it) and the :class:`~.volumes.VoxelScene` (the real scene's and O's
+extinction, the real scene's, the delta's and O's emission, packed with mip
+chains for the cones). The real scene's emission is the static part
+(``build_static``: mu's VPLs, an environment's surfels, their second bounce, or
+the photo's radiance where the camera sees). Each cone is marched once for rho
+and mu together; the gather runs at about one pixel per volume cell on screen
+and is upsampled by depth and normal. docs/radiometry.md, "Delta cone tracing",
+has the radiometry, ``oracle/cones.py`` the tests' oracle, docs/evaluation.md
+the measurements.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
 
 import numpy as np
 
+from ... import limits
 from ...errors import InputError
-from ...gpu.lpv import SHVolumes
-from ...gpu.occlusion import fill_enclosed, object_opacity
-from ...gpu.passes.cone_gather import ConeGatherPass
-from ...gpu.passes.cone_pack import DELTA_PACKS, REAL_PACKS, ConePackPass, make_packs
-from ...gpu.passes.publish import PublishPass
+from ...gpu.lpv import grid_for
+from ...gpu.passes.cone_gather import UNFILLED_HEADER, ConeGatherPass
+from ...gpu.passes.inject import InjectionOffsets
 from ...gpu.passes.surfel_light import SurfelLightPass, sample_surfels
-from ...oracle.cones import OBJECT_CELL_OPTICAL_DEPTH, coverage, extinction
+from ...limits import MethodCost
 from ...scene.environment import cone_half_angle_rad
 from .. import photo_radiance
 from ..base import read_rgb
 from ..dr.renderer import DRRenderer
 from ..injection import RSMInjection
-from ..registry import register
-
-
-@dataclass
-class ConeVolumes:
-    """The cones' volumes: extinction (1/m) of the real scene and of O (3D
-    textures with mip chains), and the emission (SH intensity per cell) of the
-    real scene, of the delta on the real surfaces and of O's own surface; what
-    the cones read of them, packed with mip chains; and the environment's
-    radiance prefiltered to the cones' aperture (a 2D world lat-long texture,
-    black without an environment light)."""
-
-    sigma_real: object
-    sigma_object: object
-    real: SHVolumes
-    delta: SHVolumes
-    object: SHVolumes
-    environment: object
-    # What the cones read of the above (gpu/passes/cone_pack.py): made from them.
-    real_pack: list = field(default_factory=list)
-    delta_pack: list = field(default_factory=list)
-
-    def release(self) -> None:
-        for obj in (self.sigma_real, self.sigma_object, self.real, self.delta, self.object, self.environment,
-                    *self.real_pack, *self.delta_pack):
-            obj.release()
-
+from ..light_maps import LightMaps
+from .volumes import ConeVolumes, VoxelScene, environment_texture
 
 # Surfels per side of the environment's "RSM": 128^2, half on the real surfaces
 # inside the volume (both sides of 4096 points), half on O.
@@ -83,10 +44,9 @@ SURFEL_RESOLUTION = 128
 def second_bounce_surfel_side(settings) -> int:
     """Surfels per side for the real scene's second bounce: the volume's cells per
     edge (a quarter of them points on the real surfaces, both sides), at most
-    SURFEL_RESOLUTION. The second bounce is smooth: on the four evaluation scenes
-    32^2 (at 32^3 cells) gave the errors of 64^2 and 128^2 within 0.006, and 128^2
-    cost 280 ms of every set-up on the demo at 640 x 480, which the viewer pays
-    each time O moves (docs/performance.md, "Viewer")."""
+    SURFEL_RESOLUTION: the second bounce is smooth, and more surfels cost every
+    set-up, which the viewer pays each time O moves (docs/radiometry.md, "The
+    real scene's second bounce", has what was measured)."""
     return min(settings.lpv_resolution, SURFEL_RESOLUTION, settings.rsm_resolution)
 
 
@@ -98,10 +58,9 @@ def gather_scale(scene, grid) -> int:
     """``dvct_gather_scale``, with ``auto`` resolved: the size in pixels of a volume
     cell at the volume's far side (its centre's distance plus half its diagonal),
     1 to MAX_GATHER_SCALE. The indirect delta varies no faster than the cells,
-    so one gather per cell loses nothing the upsampling keeps (docs/evaluation.md:
-    one per 8 pixels at 320 x 240, about a cell there, gave the same errors as
-    one per 4; one per 16, two cells, did not)."""
-    setting = scene.settings.dvct_gather_scale
+    so one gather per cell loses nothing the upsampling keeps (docs/performance.md
+    has the errors measured at one per cell and at two)."""
+    setting = scene.settings.method_settings.gather_scale
     if setting != "auto":
         return int(setting)
     half_diagonal = 0.5 * np.sqrt(3.0) * grid.cell_size_m * grid.resolution
@@ -111,54 +70,23 @@ def gather_scale(scene, grid) -> int:
     return int(np.clip(np.floor(cell_px), 1, MAX_GATHER_SCALE))
 
 
-def cell_texture(ctx, label: str, cells: np.ndarray):
-    """One float per cell ((z, y, x) array) as a 3D texture, level 0 only: the packs
-    read it cell by cell and have their own mip chains."""
-    import moderngl
+class DVCTRenderer(DRRenderer):
+    """``dr``'s direct delta, and the indirect delta gathered by cones: its parts
+    are the RSM injection (each light's delta, O's own VPLs apart) and the
+    :class:`VoxelScene` the cones read; the gather is its camera side."""
 
-    texture = ctx.texture3d(cells.shape[::-1], 1, np.ascontiguousarray(cells, dtype=np.float32).tobytes(),
-                            dtype="f4")
-    texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
-    texture.label = label
-    return texture
-
-
-def environment_texture(ctx, environment, cone_count: int):
-    """The environment as the cones see it (black, 1 texel, without one)."""
-    import moderngl
-
-    if environment is None:
-        texture = ctx.texture((1, 1), 3, np.zeros(3, np.float32).tobytes(), dtype="f4")
-    else:
-        radiance = environment.prefiltered_latlong(cone_half_angle_rad(cone_count)).astype(np.float32)
-        texture = ctx.texture((radiance.shape[1], radiance.shape[0]), 3, np.ascontiguousarray(radiance).tobytes(),
-                              dtype="f4")
-    texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
-    texture.repeat_x, texture.repeat_y = True, False
-    texture.label = "dvct.environment"
-    return texture
-
-
-@register("dvct", settings=("vpl_offset_cells", "dvct_cones", "dvct_start_cells", "dvct_gather_scale",
-                            "dvct_object_opacity", "dvct_environment_sources", "dvct_real_radiance", "dvct_real_bounces",
-                            "environment_lights"),
-          help="delta voxel cone tracing: dr's shadows plus the indirect delta (O's bounce, the bounce it "
-               "removes and the bounce it blocks) gathered by cones through the real scene's and the delta's "
-               "volumes")
-class DVCTRenderer(RSMInjection, DRRenderer):
-    split_object_vpls = True
     reads_environment = True
 
     def split_environment(self, environment):
         """The environment's compact sources as shadow-mapped lights (their
         shadows and bounce as a point light's), the rest for the cones."""
         self._whole_environment = environment  # for a photo rendered of the real scene (render_real_scene)
-        s = self.scene.settings
-        return environment.compact_sources(s.dvct_environment_sources, cone_half_angle_rad(s.dvct_cones))
+        own = self.scene.settings.method_settings
+        return environment.compact_sources(own.environment_sources, cone_half_angle_rad(own.cones))
 
     @classmethod
     def environment_light_count(cls, settings) -> int:
-        return settings.dvct_environment_sources  # a frame's; the photo's median cut is drawn once
+        return settings.method_settings.environment_sources  # a frame's; the photo's median cut is drawn once
 
     def photo_lights(self) -> list:
         """Lit by an environment, a photo rendered of the real scene takes its
@@ -170,52 +98,71 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         return list(self.scene.lights[:self._point_light_count]) + self._whole_environment.point_lights(
             self.scene.settings.environment_lights)
 
+    @classmethod
+    def cost(cls, scene) -> MethodCost:
+        s, own, cam = scene.settings, scene.settings.method_settings, scene.camera
+        n, pixels = s.lpv_resolution, cam.width * cam.height
+        environment = getattr(scene, "environment", None) is not None
+        surfel_side = min(SURFEL_RESOLUTION, s.rsm_resolution)
+        # Made and freed at set-up, never two at once: the environment's surfels (3 rgba32f maps) while it
+        # lights them; with real_radiance "photo", the photo's RSM, then a light's without what the camera
+        # sees; the second bounce's surfels, their RSM pair and a black environment texel.
+        bounce_side = second_bounce_surfel_side(s)
+        temporaries = [3 * surfel_side ** 2 * limits.RGBA32F if environment else 0]
+        if own.real_radiance == "photo":
+            temporaries.append(max(max(cam.width, cam.height) ** 2, s.rsm_resolution ** 2) * limits.RSM_TEXEL)
+        elif own.real_bounces == 2:
+            temporaries.append(3 * bounce_side ** 2 * limits.RGBA32F + 2 * bounce_side ** 2 * limits.RSM_TEXEL
+                               + 3 * limits.F32)
+        scale = gather_scale(scene, grid_for(scene))
+        unfilled = 4 * (UNFILLED_HEADER.size + pixels)  # the pixels the upsampling leaves: room for every one
+        # scale > 1: the reduced-resolution target, and the list of the pixels the upsampling leaves unfilled
+        low = 0 if scale == 1 else -(-cam.width // scale) * -(-cam.height // scale) * limits.RGBA32F + unfilled
+        surfel_rsms = 2 * surfel_side ** 2 * limits.RSM_TEXEL if environment else 0  # the environment's bounce
+        needs = () if scale == 1 else (limits.storage_need(
+            unfilled, f"camera {cam.width}x{cam.height}: dvct's list of the pixels its upsampling leaves to their "
+            "own cones", ": a smaller camera, or settings.dvct_gather_scale = 1"),)
+        return RSMInjection.cost(scene) + VoxelScene.cost(scene) + MethodCost(
+            gpu={"dvct: gather targets, the environment's surfel RSMs": pixels * limits.RGBA32F + low + surfel_rsms},
+            largest_temporary=max(temporaries),
+            gather_s=pixels / scale ** 2 * own.cones * n * limits.S_PER_GATHER_CONE_CELL, needs=needs)
+
     def set_up_method(self) -> None:
         ctx, s, grid = self.ctx, self.scene.settings, self.grid
-        if s.dvct_real_radiance == "photo" and self.scene.render_background:
+        own = s.method_settings
+        if own.real_radiance == "photo" and self.scene.render_background:
             raise InputError(f"{self.scene.source}: settings.dvct_real_radiance: \"photo\" needs a photo "
                              "(background.image); this scene's background is a render of its real scene")
-        self.set_up_injection("dvct")
-        self.publish_pass = PublishPass.shared(ctx)
+        # The split injection reads the VPL offset alone; the whole fields' arriving light lands in the
+        # atlas triple the cones never read (the lookup offset and two-step term are the DLPV's defaults).
+        self.injection = RSMInjection(ctx, s, grid, "dvct", InjectionOffsets(own.vpl_offset_cells, 0.5, True),
+                                      first_object_id=len(self.real) + 1)
         self.gather_pass = ConeGatherPass.shared(ctx)
-        n = grid.resolution
-        # Extinction (1/m) of the real scene; O's cells, filled inside, as extinction
-        # or as coverage (dvct_object_opacity; cones.glsl reads it accordingly).
-        opacity_object = fill_enclosed(object_opacity(grid, self.synthetic_inside))
-        sigma = {"real": extinction(object_opacity(grid, self.scene.real), grid.cell_size_m).astype(np.float32),
-                 "object": (extinction(opacity_object, grid.cell_size_m, OBJECT_CELL_OPTICAL_DEPTH)
-                            if s.dvct_object_opacity == "extinction"
-                            else coverage(opacity_object)).astype(np.float32)}
-        self.volumes = ConeVolumes(
-            cell_texture(ctx, "dvct.sigma_real", sigma["real"]),
-            cell_texture(ctx, "dvct.sigma_object", sigma["object"]),
-            SHVolumes(ctx, n, 1, "dvct.real"),
-            SHVolumes(ctx, n, 1, "dvct.delta"),
-            SHVolumes(ctx, n, 1, "dvct.object"),
-            environment_texture(ctx, self.scene.environment, s.dvct_cones))
-        self.pack_pass = ConePackPass.shared(ctx)
-        self.volumes.real_pack = make_packs(ctx, n, REAL_PACKS, "dvct.real_pack")
-        self.volumes.delta_pack = make_packs(ctx, n, DELTA_PACKS, "dvct.delta_pack")
-        self.atlas.clear()
-        self._emission_published = True  # the delta and O's volumes: empty, as the atlas
-        for part, packs in (("real", self.volumes.real_pack), ("delta", self.volumes.delta_pack)):
-            # the extinction; no emission yet
-            self.pack_pass.run(volumes=self.volumes, packs=packs, part=part, atlas=self.atlas)
+        self.voxels = VoxelScene(ctx, s, grid, self.scene.real, self.synthetic_inside, self.scene.environment,
+                                 self.injection)
+        self.parts = [self.injection, self.voxels]
         self.gather_targets = self.gather_pass.make_targets(self.gbuffer.size, self.direct_tex,
                                                             gather_scale(self.scene, grid))
         self.surfel_light = None if self.scene.environment is None else self._light_surfels()
 
-    def _light_surfels(self):
+    @property
+    def volumes(self) -> ConeVolumes:
+        """The cones' volumes (its VoxelScene's)."""
+        return self.voxels.volumes
+
+    def _light_surfels(self) -> LightMaps:
         """The environment's first bounce: surfels lit by the cones, as an RSM pair
         of rho and mu (gpu/passes/surfel_light.py), made when O is placed."""
         s, grid = self.scene.settings, self.grid
+        own = s.method_settings
         light_pass = SurfelLightPass.shared(self.ctx)
         r = min(SURFEL_RESOLUTION, s.rsm_resolution)
         surfels = light_pass.upload(*sample_surfels(self.scene.real, self.synthetic_inside, grid.origin_world,
                                                     grid.max_world, r), "dvct.surfels")
-        pair = (self.rsm_pass.make_targets(r, "dvct.surfels.rho"), self.rsm_pass.make_targets(r, "dvct.surfels.mu"))
-        light_pass.run(surfels=surfels, grid=grid, volumes=self.volumes, rsm_rho=pair[0], rsm_mu=pair[1],
-                       cone_count=s.dvct_cones, start_cells=s.dvct_start_cells, object_opacity=s.dvct_object_opacity,
+        pair = LightMaps(self.rsm_pass.make_targets(r, "dvct.surfels.rho"),
+                         self.rsm_pass.make_targets(r, "dvct.surfels.mu"))
+        light_pass.run(surfels=surfels, grid=grid, volumes=self.volumes, rsm_rho=pair.rho, rsm_mu=pair.mu,
+                       cone_count=own.cones, start_cells=own.start_cells, object_opacity=own.object_opacity,
                        first_object_id=len(self.real) + 1)
         surfels.release()
         return pair
@@ -227,17 +174,16 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         "photo"`` the surfaces the camera sees emit what the photo measured
         instead, and the modelled VPLs only where the camera does not see
         (:mod:`deltafield.methods.photo_radiance`)."""
-        s = self.scene.settings
-        self._published_emission()  # the last frame's delta, before the atlas is taken for the real scene
-        if s.dvct_real_radiance == "photo":
+        own = self.scene.settings.method_settings
+        self.voxels.published()  # the last frame's delta, before the atlas is taken for the real scene
+        if own.real_radiance == "photo":
             self._inject_photo_radiance()
         else:
-            self.inject_real_scene()
+            self.injection.inject_real_scene(self.real_scene_maps())
             if self.surfel_light is not None:
-                self.inject_field_pass.run(rsm=self.surfel_light[1], grid=self.grid, settings=s, atlas=self.atlas)
-        self._publish(self.volumes.real)
-        self.pack_pass.run(volumes=self.volumes, packs=self.volumes.real_pack, part="real")
-        if s.dvct_real_radiance == "model" and s.dvct_real_bounces == 2:
+                self.injection.inject_field(self.surfel_light.mu)
+        self.voxels.publish_real()
+        if own.real_radiance == "model" and own.real_bounces == 2:
             self._inject_second_bounce()
 
     def _inject_second_bounce(self) -> None:
@@ -246,97 +192,73 @@ class DVCTRenderer(RSMInjection, DRRenderer):
         the real scene's emission. The environment is black for it: its own light
         on the surfels is already the first bounce (``surfel_light``)."""
         s, grid = self.scene.settings, self.grid
+        own = s.method_settings
         light_pass = SurfelLightPass.shared(self.ctx)
         r = second_bounce_surfel_side(s)
         # Only mu's light is taken: real surfels alone, seeded apart from the environment's.
         surfels = light_pass.upload(*sample_surfels(self.scene.real, [], grid.origin_world, grid.max_world, r, seed=1),
                                     "dvct.bounce_surfels")
-        black = environment_texture(self.ctx, None, s.dvct_cones)
-        pair = (self.rsm_pass.make_targets(r, "dvct.bounce.rho"), self.rsm_pass.make_targets(r, "dvct.bounce.mu"))
+        black = environment_texture(self.ctx, None, own.cones)
+        pair = LightMaps(self.rsm_pass.make_targets(r, "dvct.bounce.rho"),
+                         self.rsm_pass.make_targets(r, "dvct.bounce.mu"))
         try:
             light_pass.run(surfels=surfels, grid=grid, volumes=dataclasses.replace(self.volumes, environment=black),
-                           rsm_rho=pair[0], rsm_mu=pair[1], cone_count=s.dvct_cones, start_cells=s.dvct_start_cells,
-                           object_opacity=s.dvct_object_opacity, first_object_id=len(self.real) + 1, emission=True)
-            self.inject_field_pass.run(rsm=pair[1], grid=grid, settings=s, atlas=self.atlas)  # onto the first
+                           rsm_rho=pair.rho, rsm_mu=pair.mu, cone_count=own.cones, start_cells=own.start_cells,
+                           object_opacity=own.object_opacity, first_object_id=len(self.real) + 1, emission=True)
+            self.injection.inject_field(pair.mu)  # onto the first
         finally:
             for obj in (surfels, black, *pair):
                 obj.release()
-        self._publish(self.volumes.real)
-        self.pack_pass.run(volumes=self.volumes, packs=self.volumes.real_pack, part="real")
+        self.voxels.publish_real()
 
     def _inject_photo_radiance(self) -> None:
         with self._real_scene_gbuffer("photo_radiance") as gbuffer_mu:
             seen = photo_radiance.CameraView.of(self, gbuffer_mu)
-        self.atlas.clear()
-        with photo_radiance.photo_rsm(self, seen) as photo:
-            self.inject_field_pass.run(rsm=photo, grid=self.grid, settings=self.scene.settings, atlas=self.atlas)
-        for light, view in zip(self.scene.lights, self.views):
-            self.rsm_pass.run(meshes=self.real, light=light, view=view, rsm=self.rsm_mu)
-            self._inject_unseen(self.rsm_mu, seen)
+        self.injection.atlas.clear()
+        with photo_radiance.photo_rsm(self.rsm_pass, seen) as photo:
+            self.injection.inject_field(photo)
+        for rsm in self.real_scene_maps():
+            self._inject_unseen(rsm, seen)
         if self.surfel_light is not None:
-            self._inject_unseen(self.surfel_light[1], seen)
+            self._inject_unseen(self.surfel_light.mu, seen)
 
     def _inject_unseen(self, rsm, seen) -> None:
         """``rsm``'s whole field into the atlas but the texels the camera sees."""
         copy = self.rsm_pass.make_targets(rsm.resolution, "dvct.unseen")
         try:
             photo_radiance.copy_unseen(rsm, seen, copy)
-            self.inject_field_pass.run(rsm=copy, grid=self.grid, settings=self.scene.settings, atlas=self.atlas)
+            self.injection.inject_field(copy)
         finally:
             copy.release()
-
-    def _publish(self, volumes: SHVolumes, triple=None) -> None:
-        """An atlas triple (default its VPLs) into ``volumes``' textures (level 0 only:
-        the cones read the packs, which have their own mip chains)."""
-        self.resolve(self.atlas.indirect if triple is None else triple, volumes)
-        self.publish_pass.run(unpropagated=None, volumes=volumes)
 
     # -- per frame ------------------------------------------------------------
     def end_light_side(self, stage) -> None:
         if self.surfel_light is not None:
-            self.inject_light(stage, *self.surfel_light)  # the environment's bounce, as one more light's
-        with stage("propagate"):  # the volumes' work: no propagation, the packs and their mip chains
-            self.pack_pass.run(volumes=self.volumes, packs=self.volumes.delta_pack, part="delta", atlas=self.atlas)
-        self._emission_published = False
+            self.injection.inject_light(stage, self.surfel_light)  # the environment's bounce, as one more light's
+        super().end_light_side(stage)  # the parts': the cones' packs
 
     def end_camera_side(self, stage) -> None:
         with stage("composite"):
             self.gather(self.gbuffer)
 
     def gather(self, gbuffer) -> None:
-        s = self.scene.settings
+        own = self.scene.settings.method_settings
         self.gather_pass.run(gbuffer=gbuffer, grid=self.grid, volumes=self.volumes, targets=self.gather_targets,
-                             cone_count=s.dvct_cones, start_cells=s.dvct_start_cells,
-                             object_opacity=s.dvct_object_opacity, first_object_id=len(self.real) + 1)
+                             cone_count=own.cones, start_cells=own.start_cells,
+                             object_opacity=own.object_opacity, first_object_id=len(self.real) + 1)
 
     def relight_real_scene(self, gbuffer_mu) -> None:
         super().relight_real_scene(gbuffer_mu)
         self.gather(gbuffer_mu)
 
-    def _published_emission(self) -> ConeVolumes:
-        """The volumes with the last frame's delta and O's own emission published
-        (the cones read the packs, made from the atlas; these are for reading)."""
-        if not self._emission_published:
-            self._publish(self.volumes.delta)  # the atlas's second triple: every VPL but O's
-            self._publish(self.volumes.object, self.atlas.everything)  # its first: O's own VPLs
-            self._emission_published = True
-        return self.volumes
-
     def volume_dc(self) -> np.ndarray:
-        volumes = self._published_emission()
-        return (volumes.delta.read_published(0) + volumes.object.read_published(0))[..., 0]
+        return self.voxels.volume_dc()
 
     def readable(self) -> dict:
-        return super().readable() | {
-            "cone_gather": lambda: read_rgb(self.gather_targets.gather),
-            "delta_emission_volume": lambda: self._published_emission().delta.read_published(0),
-            "object_emission_volume": lambda: self._published_emission().object.read_published(0),
-            "real_emission_volume": lambda: self.volumes.real.read_published(0),
-        }
+        return super().readable() | {"cone_gather": lambda: read_rgb(self.gather_targets.gather)}
 
     def release_method(self) -> None:
         for rsm in self.surfel_light or ():
             rsm.release()
-        self.release_injection()
-        self.volumes.release()
+        super().release_method()  # the parts'
         self.gather_targets.release()
