@@ -1,32 +1,17 @@
 """What a scene will cost before anything is allocated, and a refusal when it
-cannot fit.
+cannot fit (docs/performance.md, "Limits", has the formulas and the measured rates).
 
-:func:`estimate` counts, from the scene and its settings alone, the bytes of
-every texture and buffer a renderer allocates (the formula mirrors the set-up
-code: ``methods/base.py`` and each method's ``set_up_method``;
-``tests/test_limits.py`` holds it to the objects actually made), the host
-arrays beside them (per camera pixel, per volume cell and, for ``dir``, per
-RSM texel and light, from what the frame and its output files make; measured peaks in
-docs/performance.md, "Limits"), and a rough time for set-up, a frame and a
-render's files.
-
-:func:`check_fits` (called by ``methods.open_renderer``, so by every command)
-raises one :class:`InputError` line, the estimate and the limit, when
-
-* a camera side, an RSM or the injection atlas exceeds the GL
-  implementation's 2D limits (``GL_MAX_TEXTURE_SIZE``, the viewport,
-  renderbuffer and framebuffer sizes), the volume its ``GL_MAX_3D_TEXTURE_SIZE``,
-  or a storage buffer (a volume's SH coefficients, the RSM texel list) its
-  ``GL_MAX_SHADER_STORAGE_BLOCK_SIZE``;
-* the memory needed exceeds what this machine has available (``MemAvailable``
-  of /proc/meminfo): the host arrays, plus the GPU objects where the GL
-  implementation renders in host memory (Mesa's llvmpipe, softpipe).
-
-Memory a GPU has of its own is not queryable through core OpenGL; on a GPU
-only the host part is checked, and the driver's own out-of-memory error
-stands. The time is a figure to report, not a limit (a long render is
-allowed): per-item costs measured on llvmpipe on 2 cores (a GPU is much
-faster).
+:func:`estimate` sums the common frame's GPU objects, host arrays and seconds
+with the method's own, which each renderer declares beside its set-up
+(``Renderer.cost`` -> :class:`MethodCost`, its parts' summed; tests/test_limits.py
+holds the bytes to what is allocated). :func:`check_fits`, called by
+``methods.open_renderer``, raises one InputError line, the estimate and the limit,
+when a 2D target, a 3D texture or a storage buffer (the common ones, and the
+method's :class:`GLNeed`) exceeds the GL implementation's limits, or the memory
+needed exceeds ``MemAvailable`` (the GPU objects count too where the GL
+implementation renders in host memory, as llvmpipe does; a GPU's own memory is
+not queryable through core OpenGL). The seconds are a figure to report, not a
+limit: per-item costs measured on llvmpipe on 2 cores.
 """
 
 from __future__ import annotations

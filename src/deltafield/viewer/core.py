@@ -4,16 +4,13 @@ scene. The page (:mod:`.server`) and ``scripts/bench_viewer.py`` drive it the
 same way: a change (``move_object``, ``set_light``, ``set_settings``; any thread),
 then ``render`` on the thread that owns the GL context.
 
-Two renderers: the full frame, and a preview (half the pixels per side, half
-the volume's cells per side, a quarter of the RSM's side, fewer of the
-method's samples: :func:`preview_settings`) that the page shows while the user
-drags when the full update is slow (:meth:`ViewerCore.wants_preview`); the
-full one follows when they let go.
-A renderer is brought up to date by what changed since its last frame, through
-the methods' interface: new lights -> ``set_lights`` (the static part and the
-lights' maps rebuilt), O moved -> ``set_synthetic`` (O's volumes and everything
-fitted to them), new settings or environment -> a new renderer; nothing
-changed -> nothing rendered (``render`` returns None).
+Two renderers: the full frame, and a preview (half the pixels and the volume's
+cells per side, a quarter of the RSM's side, and what the method's spec cuts:
+:func:`preview_settings`) shown while the user drags a slow scene
+(:meth:`ViewerCore.wants_preview`). A renderer is brought up to date by what
+changed since its last frame: new lights -> ``set_lights``, O moved ->
+``set_synthetic``, new settings or environment -> a new renderer; nothing
+changed -> nothing rendered (``render`` returns None). docs/viewer.md.
 """
 
 from __future__ import annotations
