@@ -150,7 +150,7 @@ def main(argv: list[str]) -> int:
     placed = np.eye(4)
     placed[:3, 3] = [axis_x, 0.0, axis_z]
     stand_in = MeshInstance("buddha stand-in", *lathe(rings), placed, np.array([0.5, 0.5, 0.5]))
-    _, happy_v, happy_f = read_mesh(HAPPY_OBJ, "happy.obj")
+    _, happy_v, happy_f, _ = read_mesh(HAPPY_OBJ, "happy.obj")
     lo, hi = happy_v.min(axis=0), happy_v.max(axis=0)
     k = height / (hi[1] - lo[1])
     happy_placed = np.diag([k, k, k, 1.0])

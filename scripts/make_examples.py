@@ -76,7 +76,9 @@ def toml_text(scene, raw: dict, scene_dir: Path, json_path: Path, spp: int) -> s
                 lines.append(f'mesh = "{os.path.relpath(mesh, scene_dir)}"')
             else:
                 lines += [f'shape = "{obj["type"]}"', f"size = {_vec(obj['size'])}"]
-            lines += [f"object_to_world = {_matrix(obj['object_to_world'])}", f"albedo = {_vec(obj['albedo'])}"]
+            # SCHEMA.md shades with the face normals: the path-traced answer is flat.
+            lines += [f"object_to_world = {_matrix(obj['object_to_world'])}", f"albedo = {_vec(obj['albedo'])}",
+                      'normals = "flat"']
     for light in scene.lights:
         lines += ["", "[[lights]]"]
         if isinstance(light, DirectionalLight):
@@ -103,6 +105,7 @@ def same_scene(a, b) -> None:
             assert np.array_equal(x.faces, y.faces), x.name
             assert np.allclose(x.vertices_world, y.vertices_world, atol=1e-9), x.name
             assert np.allclose(x.albedo_rgb, y.albedo_rgb), x.name
+            assert x.normals == y.normals == "flat", x.name
     assert len(a.lights) == len(b.lights)
     for x, y in zip(a.lights, b.lights):
         assert type(x) is type(y)

@@ -197,7 +197,7 @@ def write_json_scene(folder: Path, **overrides) -> Path:
 
 
 # The files ``render`` and ``demo`` write (docs/scene-format.md).
-OUTPUT_FILES = frozenset({"composite.png", "composite.exr", "delta.exr", "mask.png", "no_illumination.png",
+OUTPUT_FILES = frozenset({"composite.png", "composite.exr", "delta.exr", "layers.exr", "mask.png", "no_illumination.png",
                           "relit.png", "delta_only.png", "volume.png", "timings.json"})
 
 

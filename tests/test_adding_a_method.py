@@ -97,7 +97,7 @@ def test_the_registered_method_renders_through_open_renderer(echo, ctx):
         renderer.render_frame()
         no_shadow = renderer.images()
     # at 0 the delta is gone: the real surfaces show the photo (a flat 0.5), in the composite and the delta panel
-    real = ~no_shadow.mask
+    real = no_shadow.coverage == 0.0
     assert np.abs(want - no_shadow.composite)[real].max() > 0.01  # the shadow was there, and is not now
     assert np.abs(no_shadow.composite - no_shadow.background)[real].max() < 1e-6
     assert np.abs(no_shadow.delta_only - no_shadow.background).max() < 1e-6

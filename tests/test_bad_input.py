@@ -516,6 +516,16 @@ def test_albedo_above_one(cli, tmp_path):
     assert str(path) in line and "real[0]" in line and "albedo" in line
 
 
+@pytest.mark.parametrize("kind,value", [("synthetic", "smoth"), ("real", "Flat"), ("synthetic", True),
+                                        ("real", 1)])
+def test_normals_neither_smooth_nor_flat(cli, tmp_path, kind, value):
+    doc = base()
+    doc[kind][0]["normals"] = value
+    line, path = run_bad_doc(cli, tmp_path, doc)
+    assert f"{path}:{line_of(path, 'normals')}: {kind}[0].normals:" in line
+    assert "'smooth' or 'flat'" in line
+
+
 def test_shape_with_wrong_size_count(cli, tmp_path):
     doc = base()
     doc["synthetic"][0]["size"] = [0.1, 0.1]

@@ -23,13 +23,14 @@ def test_demo_writes_every_file_with_content(cli, tmp_path):
     assert timings["renderer"] and timings["settings"]["lpv_resolution"] == 16
     composite = cv2.imread(str(out / "composite.png"))
     no_light = cv2.imread(str(out / "no_illumination.png"))
-    mask = cv2.imread(str(out / "mask.png"), cv2.IMREAD_GRAYSCALE) > 0
-    assert 0.01 < mask.mean() < 0.3
+    coverage = cv2.imread(str(out / "mask.png"), cv2.IMREAD_GRAYSCALE)
+    mask, whole = coverage > 0, coverage == 255
+    assert 0.01 < mask.mean() < 0.3 and ((coverage > 0) & (coverage < 255)).any()  # antialiased edges
     assert composite.std() > 20  # not a flat or black image
-    # The DLPV changes the real scene (shadow + bounce) but not O's pixels.
+    # The DLPV changes the real scene (shadow + bounce) but not the pixels O covers whole.
     diff = np.abs(composite.astype(int) - no_light.astype(int)).sum(axis=2)
     assert diff[~mask].max() > 30
-    assert diff[mask].max() == 0
+    assert diff[whole].max() == 0
 
 
 def test_the_default_method_is_delta_cone_tracing(cli, tmp_path):
@@ -56,8 +57,8 @@ def test_every_method_writes_the_same_files(cli, tmp_path, method):
     assert timings["settings"].get("dir_vpls") == (16 if method == "dir" else None)
     composite = cv2.imread(str(out / "composite.png")).astype(int)
     no_light = cv2.imread(str(out / "no_illumination.png")).astype(int)
-    mask = cv2.imread(str(out / "mask.png"), cv2.IMREAD_GRAYSCALE) > 0
-    # Every method darkens some real pixels (O's shadow) and leaves O's pixels alone.
+    coverage = cv2.imread(str(out / "mask.png"), cv2.IMREAD_GRAYSCALE)
+    # Every method darkens some real pixels (O's shadow) and leaves the pixels O covers whole alone.
     darker = (composite - no_light).sum(axis=2)
-    assert darker[~mask].min() < -30
-    assert darker[mask].max() == 0
+    assert darker[coverage == 0].min() < -30
+    assert darker[coverage == 255].max() == 0

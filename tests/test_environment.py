@@ -238,7 +238,7 @@ def test_dvct_under_a_sky_shades_o_and_darkens_the_table_under_it(tmp_path, ctx)
         images = renderer.images()
     delta_rgb = images.composite - images.background
     delta = delta_rgb[..., 0]
-    real = ~images.mask
+    real = images.coverage == 0.0  # the pixels O does not touch
     assert images.mask.any() and np.all(np.isfinite(images.composite))
     # a shadow, and the orange ball's own bounce (through the surfels) far weaker
     # (measured 0.022 of the shadow's depth) and orange

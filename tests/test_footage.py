@@ -306,11 +306,22 @@ def desk(tmp_path_factory):
 
 
 def _red_centroid(rgb: np.ndarray) -> np.ndarray | None:
-    """Centroid (u, v) of the red tile's pixels in an output frame: found in the image,
-    not from the renderer's mask."""
+    """Centroid (u, v) of the red tile in an output frame: found in the image, not from
+    the renderer's mask; each pixel about the tile's own weighted by its share of the
+    tile's redness, so that its antialiased edges count by their coverage."""
     r, g = rgb[..., 0].astype(int), rgb[..., 1].astype(int)
-    v, u = np.nonzero(r - g > 60)
-    return None if len(u) == 0 else np.array([u.mean(), v.mean()])
+    red = r - g
+    count, labels, stats, _ = cv2.connectedComponentsWithStats((red > 60).astype(np.uint8))
+    if count < 2:
+        return None
+    # the largest red blob's box, widened by its antialiased edge (the desk's orange mug lies elsewhere)
+    tile = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    x, y, w, h = stats[tile, :4]
+    box = red[max(0, y - 2):y + h + 2, max(0, x - 2):x + w + 2].astype(np.float64)
+    weight = np.clip(box / np.median(red[labels == tile]), 0.0, 1.0)
+    weight[box < 10] = 0.0
+    jj, ii = np.mgrid[max(0, y - 2):y + h + 2, max(0, x - 2):x + w + 2]
+    return np.array([(ii * weight).sum(), (jj * weight).sum()]) / weight.sum()
 
 
 def test_o_sits_on_the_marker_in_every_tracked_frame(desk):

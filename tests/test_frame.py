@@ -103,7 +103,7 @@ def test_object_gets_the_cards_red_light(ctx):
     scene = small_demo()
     scene.lights = []  # only the LPV could colour O now: no direct light at all
     renderer, images, pos_id = _frame(scene, ctx)
-    assert not images.composite[images.mask].any()  # no light, no bounce: black
+    assert not images.composite[images.coverage == 1.0].any()  # no light, no bounce: O's whole pixels black
     scene = small_demo()
     renderer, images, pos_id = _frame(scene, ctx)
     centre = scene.synthetic[0].object_to_world[:3, 3]
@@ -366,8 +366,8 @@ def test_spot_light_keeps_the_contact_shadow_of_a_small_cube(ctx):
 
 @pytest.mark.parametrize("elevation_deg", [10.0, 30.0, 60.0])
 def test_no_shadow_acne_on_the_lit_side_of_the_sphere(ctx, elevation_deg):
-    """The demo's flat-shaded sphere is convex: every pixel facing the light
-    (cos > 0.05) receives E cos in full from its shadow-mapped direct light."""
+    """The demo's sphere is convex: every pixel whose (smooth, analytic) normal faces
+    the light (cos > 0.05) receives E cos in full from its shadow-mapped direct light."""
     scene = demo(320, 240, SMALL, rsm_resolution=512)
     light = scene.lights[0]
     azimuth = np.arctan2(light.direction_world[2], light.direction_world[0])

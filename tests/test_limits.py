@@ -25,7 +25,8 @@ class Allocations:
     def __init__(self, monkeypatch):
         self.live: dict[int, int] = {}
         self.now = self.peak = 0
-        made = {name: getattr(moderngl.Context, name) for name in ("texture", "texture3d", "depth_texture", "buffer")}
+        made = {name: getattr(moderngl.Context, name)
+                for name in ("texture", "texture3d", "depth_texture", "buffer", "renderbuffer", "depth_renderbuffer")}
 
         def texture(ctx, size, components, data=None, *args, dtype="f1", **kw):
             return self._add(made["texture"](ctx, size, components, data, *args, dtype=dtype, **kw),
@@ -42,14 +43,35 @@ class Allocations:
             obj = made["buffer"](ctx, data, reserve=reserve, **kw)
             return self._add(obj, obj.size)
 
+        def renderbuffer(ctx, size, components=4, samples=0, dtype="f1"):
+            return self._add(made["renderbuffer"](ctx, size, components, samples=samples, dtype=dtype),
+                             size[0] * size[1] * components * BYTES[dtype] * max(1, samples))
+
+        def depth_renderbuffer(ctx, size, samples=0):
+            return self._add(made["depth_renderbuffer"](ctx, size, samples=samples),
+                             size[0] * size[1] * 4 * max(1, samples))
+
         for name, wrapper in (("texture", texture), ("texture3d", texture3d), ("depth_texture", depth_texture),
-                              ("buffer", buffer)):
+                              ("buffer", buffer), ("renderbuffer", renderbuffer),
+                              ("depth_renderbuffer", depth_renderbuffer)):
             monkeypatch.setattr(moderngl.Context, name, wrapper)
-        for cls in (moderngl.Texture, moderngl.Texture3D, moderngl.Buffer):
+        for cls in (moderngl.Texture, moderngl.Texture3D, moderngl.Buffer, moderngl.Renderbuffer):
             def release(obj, _release=cls.release):
                 self.now -= self.live.pop(id(obj), 0)
                 _release(obj)
             monkeypatch.setattr(cls, "release", release)
+        build_2d = moderngl.Texture.build_mipmaps
+
+        chained: set[int] = set()
+
+        def build_mipmaps_2d(tex, base=0, max_level=1000):
+            if id(tex) not in chained:  # the chain's storage is made once; building again refills it
+                chained.add(id(tex))
+                w, h = tex.size
+                chain = sum(max(1, w >> level) * max(1, h >> level) for level in range(1, max_level + 1))
+                self._add(tex, chain * tex.components * BYTES[tex.dtype], grow=True)
+            return build_2d(tex, base, max_level)
+        monkeypatch.setattr(moderngl.Texture, "build_mipmaps", build_mipmaps_2d)
         build = moderngl.Texture3D.build_mipmaps
 
         def build_mipmaps(tex, *args, **kw):

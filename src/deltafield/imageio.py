@@ -178,6 +178,30 @@ def encode_exr(img: np.ndarray) -> bytes:
             return fh.read()
 
 
+def encode_layered_exr(rgb: np.ndarray, layers: dict[str, np.ndarray]) -> bytes:
+    """A multilayer EXR (one part, channels named ``layer.channel`` as Nuke and
+    Blender read them): ``rgb`` (H, W, 3) as R, G, B, and each of ``layers``,
+    ``{"plate": (H, W, 3), "O.A": (H, W)}``, a 3-channel one as ``name.R/G/B``,
+    a 2D one under its own name. float32, ZIP compression."""
+    import OpenEXR
+
+    channels = {"RGB": np.ascontiguousarray(rgb, dtype=np.float32)}
+    for name, image in layers.items():
+        image = np.asarray(image, dtype=np.float32)
+        if image.ndim == 3:
+            for k, c in enumerate("RGB"):
+                channels[f"{name}.{c}"] = np.ascontiguousarray(image[..., k])
+        else:
+            channels[name] = np.ascontiguousarray(image)
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp_path = os.path.join(tmp, "layers.exr")
+        with OpenEXR.File(header, channels) as f:
+            f.write(tmp_path)
+        with open(tmp_path, "rb") as fh:
+            return fh.read()
+
+
 def current_umask() -> int:
     current = os.umask(0)
     os.umask(current)

@@ -60,7 +60,6 @@ S_PER_GATHER_CONE_CELL = 20e-9  # dvct, per gather pixel, cone and volume edge c
 S_OUTPUT_PER_PIXEL = 3e-6  # a render's panels read back and its files encoded, per pixel
 S_OUTPUT_PER_CELL = 3e-6  # the volume read back, its opacity and overlay, per cell (volume methods)
 
-SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast")
 
 
 @dataclass(frozen=True)
@@ -156,6 +155,22 @@ def light_count(scene) -> int:
     return count
 
 
+def coverage_bytes(scene) -> int:
+    """O's coverage (gpu/passes/coverage.py): an 8-bit texture and a depth target ``scale``
+    times the camera's side, and with multisampling an 8-bit colour of as many samples."""
+    from .gpu.passes.coverage import is_software, largest_scale, sample_layout
+
+    if scene.settings.coverage_samples == 1 or not scene.synthetic:
+        return 0
+    limits = gl_limits()
+    size = (scene.camera.width, scene.camera.height)
+    multisamples, scale = sample_layout(scene.settings.coverage_samples, int(limits.get("GL_MAX_SAMPLES") or 1),
+                                        largest_scale(size, _max_2d(limits) or 4096),
+                                        is_software(str(limits.get("GL_RENDERER", ""))))
+    fine = size[0] * scale * size[1] * scale
+    return fine + fine * DEPTH * multisamples + (fine * multisamples if multisamples > 1 else 0)
+
+
 def gbuffer_bytes(scene) -> int:
     return scene.camera.width * scene.camera.height * (3 * RGBA32F + DEPTH)
 
@@ -181,6 +196,8 @@ def gpu_objects(scene, cost: MethodCost | None = None) -> dict[str, int]:
         "each light's shadow maps, kept": kept_depths,
         # G-buffer; direct irradiance of rho and mu and the composite; photo (RGB) and lens remap (RG)
         "camera targets": gbuffer + pixels * (3 * RGBA32F + 3 * F32 + 2 * F32),
+        # O's coverage: a multisampled 8-bit colour and depth, resolved to one 8-bit channel
+        "O's coverage": coverage_bytes(scene),
         # Made and freed again, never two at once: the real scene's G-buffer while the panels
         # are drawn, or the method's largest set-up target.
         "the largest temporary target": max(gbuffer, cost.largest_temporary),
@@ -233,7 +250,7 @@ def _probed_limits() -> tuple[tuple[str, object], ...]:
 
 _LIMIT_KEYS = ("GL_MAX_TEXTURE_SIZE", "GL_MAX_3D_TEXTURE_SIZE", "GL_MAX_VIEWPORT_DIMS", "GL_MAX_RENDERBUFFER_SIZE",
                "GL_MAX_FRAMEBUFFER_WIDTH", "GL_MAX_FRAMEBUFFER_HEIGHT", "GL_MAX_SHADER_STORAGE_BLOCK_SIZE",
-               "GL_RENDERER")
+               "GL_MAX_SAMPLES", "GL_RENDERER")
 
 
 def _read_limits(ctx) -> dict:
@@ -297,7 +314,9 @@ def check_fits(scene, ctx=None, available: int | None = None) -> Estimate:
         _refuse_beyond(where, needs["storage"], int(block))
     result = Estimate(gpu_objects(scene, cost), host_arrays(scene, cost), *seconds(scene, cost))
     available = available_bytes() if available is None else available
-    software = any(name in str(limits.get("GL_RENDERER", "")).lower() for name in SOFTWARE_RENDERERS)
+    from .gpu.passes.coverage import is_software
+
+    software = is_software(str(limits.get("GL_RENDERER", "")))
     needed = result.host_bytes + (result.gpu_bytes if software else 0)
     if available is not None and needed > available:
         renderer = str(limits.get("GL_RENDERER", "the driver")).split(" (")[0]
@@ -316,16 +335,10 @@ def _refuse_beyond(where: str, needs: list[GLNeed], limit: int) -> None:
             raise InputError(where + need.message(limit))
 
 
-_2D_LIMITS = ("GL_MAX_TEXTURE_SIZE", "GL_MAX_RENDERBUFFER_SIZE", "GL_MAX_FRAMEBUFFER_WIDTH",
-              "GL_MAX_FRAMEBUFFER_HEIGHT")
-
-
 def _sides_2d(limits: dict) -> dict[str, int]:
-    """The largest side each 2D limit allows (the viewport's: the smaller of its two)."""
-    sides = {k: int(limits[k]) for k in _2D_LIMITS if limits.get(k)}
-    if limits.get("GL_MAX_VIEWPORT_DIMS"):
-        sides["GL_MAX_VIEWPORT_DIMS"] = min(int(v) for v in limits["GL_MAX_VIEWPORT_DIMS"])
-    return sides
+    from .gpu.context import sides_2d
+
+    return sides_2d(limits)
 
 
 def _max_2d(limits: dict) -> int | None:

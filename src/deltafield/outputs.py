@@ -7,7 +7,7 @@ import json
 import numpy as np
 
 from .methods.base import FrameImages
-from .imageio import encode_exr, encode_png, srgb8
+from .imageio import encode_exr, encode_layered_exr, encode_png, srgb8
 from .scene.model import Scene
 
 
@@ -52,12 +52,16 @@ def volume_overlay(scene: Scene, grid, image_linear: np.ndarray, volume_dc: np.n
 def frame_files(scene: Scene, grid, images: FrameImages, timings: dict) -> dict[str, bytes]:
     # What O changes in the image as written: the photo at the same exposure
     # (the composite's exposure applies to the photo's pixels too).
-    delta = images.composite - np.float32(scene.settings.exposure) * images.background
+    plate = np.float32(scene.settings.exposure) * images.background
+    delta = images.composite - plate
     return {
         "composite.png": encode_png(srgb8(images.composite)),
         "composite.exr": encode_exr(images.composite),
         "delta.exr": encode_exr(delta),
-        "mask.png": encode_png(np.where(images.mask, 255, 0).astype(np.uint8)),
+        # For a compositor: the composite, the plate and the delta apart, and O's coverage as a float alpha.
+        "layers.exr": encode_layered_exr(images.composite, {"plate": plate, "delta": delta,
+                                                            "O.A": np.clip(images.coverage, 0.0, 1.0)}),
+        "mask.png": encode_png(np.rint(np.clip(images.coverage, 0.0, 1.0) * 255.0).astype(np.uint8)),
         "no_illumination.png": encode_png(srgb8(images.no_illumination)),
         "relit.png": encode_png(srgb8(images.composite)),
         "delta_only.png": encode_png(srgb8(images.delta_only)),

@@ -83,3 +83,21 @@ def check_gl_error(ctx, where: str) -> None:
     err = ctx.error
     if err != "GL_NO_ERROR":
         raise RuntimeError(f"OpenGL error {err} after {where}")
+
+
+# The limits that bound a 2D target's side: a texture's, a renderbuffer's, a framebuffer's, the viewport's.
+TWO_D_LIMITS = ("GL_MAX_TEXTURE_SIZE", "GL_MAX_RENDERBUFFER_SIZE", "GL_MAX_FRAMEBUFFER_WIDTH",
+                "GL_MAX_FRAMEBUFFER_HEIGHT")
+
+
+def sides_2d(info: dict) -> dict[str, int]:
+    """The largest side each 2D limit of ``info`` (a context's ``info``) allows (the viewport's: the smaller of its two)."""
+    sides = {k: int(info[k]) for k in TWO_D_LIMITS if info.get(k)}
+    if info.get("GL_MAX_VIEWPORT_DIMS"):
+        sides["GL_MAX_VIEWPORT_DIMS"] = min(int(v) for v in info["GL_MAX_VIEWPORT_DIMS"])
+    return sides
+
+
+def max_2d_side(ctx) -> int:
+    """The largest side of a 2D target ``ctx`` can draw into."""
+    return min(sides_2d(ctx.info).values(), default=4096)

@@ -1,4 +1,4 @@
-"""Meshes on the GPU: flat-shaded triangle soups (position, face normal, uv)."""
+"""Meshes on the GPU: triangle soups (position, shading normal, uv) per corner."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..scene.model import MeshInstance
+from ..scene.normals import corner_normals, face_normals
 
 
 @dataclass
@@ -50,16 +51,15 @@ class GPUMesh:
 
 
 def triangle_soup(mesh: MeshInstance) -> np.ndarray:
-    """Interleaved (pos_obj, face normal_obj, uv) float32 per corner."""
+    """Interleaved (pos_obj, normal_obj, uv) float32 per corner of each face with an
+    area: the normal the mesh's ``normals`` mode gives the corner (``scene/normals.py``:
+    "flat" the face's, "smooth" its vertex normal or the crease angle's)."""
     v = np.asarray(mesh.vertices_obj, dtype=np.float64)
     f = np.asarray(mesh.faces, dtype=np.int64)
-    tri = v[f]  # (F, 3, 3)
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    length = np.linalg.norm(n, axis=1, keepdims=True)
-    keep = length[:, 0] > 0
-    tri, n, f = tri[keep], n[keep] / length[keep], f[keep]
+    _, keep = face_normals(v, f)
+    tri, n, f = v[f][keep], corner_normals(mesh)[keep], f[keep]
     uv = np.zeros((len(f), 3, 2)) if mesh.uv is None else np.asarray(mesh.uv, dtype=np.float64)[f]
-    data = np.concatenate([tri, np.repeat(n[:, None, :], 3, axis=1), uv], axis=2)
+    data = np.concatenate([tri, n, uv], axis=2)
     return np.ascontiguousarray(data.reshape(-1, 8), dtype=np.float32)
 
 

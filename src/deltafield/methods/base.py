@@ -25,6 +25,7 @@ from ..gpu.geometry import upload
 from ..gpu.lightview import light_view
 from ..gpu.lpv import grid_for, scene_bounds
 from ..gpu.passes.composite import CompositePass, CompositeVariant
+from ..gpu.passes.coverage import CoveragePass, screen_box
 from ..gpu.passes.gbuffer import GBufferPass
 from ..gpu.passes.rsm import RSMPass
 from ..gpu.passes.shade import ShadePass
@@ -90,6 +91,7 @@ class Renderer:
         self.rsm_pass = RSMPass.shared(self.ctx)
         self.shade_pass = ShadePass.shared(self.ctx)
         self.composite_pass = CompositePass.shared(self.ctx)
+        self.coverage_pass = CoveragePass.shared(self.ctx)
         # The renderer's own copy: moving lights or O never changes the caller's scene.
         self.scene = copy.copy(scene)
         # The lights the method makes of an environment come after the scene's own
@@ -131,6 +133,9 @@ class Renderer:
                                       len(scene.lights) if self.keeps_light_side else 0)
         size = (scene.camera.width, scene.camera.height)
         self.gbuffer = self.gbuffer_pass.make_targets(size, "rho")
+        # O's coverage of each pixel, for its antialiased edges (none with one sample: O's pixels whole).
+        self.coverage = (self.coverage_pass.make_target(size, s.coverage_samples)
+                         if s.coverage_samples > 1 and self.synthetic else None)
         self.direct = DirectLight(ctx, size, s.rsm_resolution, self.object_points_world, (self.scene_lo, self.scene_hi))
         self.direct_tex, self.direct_fbo = self.direct.rho_tex, self.direct.rho_fbo
         self.direct_mu_tex, self.direct_mu_fbo = self.direct.mu_tex, self.direct.mu_fbo
@@ -147,6 +152,10 @@ class Renderer:
         self.z_near, self.z_far = cam.depth_range(camera, self.scene_lo, self.scene_hi,
                                                   (self.grid.origin_world, self.grid.max_world))
         self.clip_from_world = cam.clip_from_world(camera, self.z_near, self.z_far)
+        # The pixels O can cover: its coverage is drawn there only.
+        self.object_region = None if self.object_points_world is None else screen_box(
+            self.clip_from_world, self.object_points_world.min(axis=0), self.object_points_world.max(axis=0),
+            (camera.width, camera.height))
 
     def _views(self, lights=None) -> list:
         """The LightViews of the scene's lights (or of ``lights``)."""
@@ -257,6 +266,9 @@ class Renderer:
         with stage("gbuffer"):
             self.gbuffer_pass.run(meshes=self.real + self.synthetic, clip_from_world=self.clip_from_world,
                                   camera_centre_world=self.scene.camera.centre_world, gbuffer=self.gbuffer)
+            if self.coverage is not None:
+                self.coverage_pass.run(meshes=self.real + self.synthetic, clip_from_world=self.clip_from_world,
+                                       region=self.object_region, target=self.coverage)
         reuse = self.keeps_light_side and self._light_side_current
         if not reuse:
             self.begin_frame(stage)
@@ -315,6 +327,8 @@ class Renderer:
         delta, lpv_mu = self.composite_volumes()
         self.composite_pass.run(background=self.photo.background, gbuffer=gbuffer, direct_irradiance=self.direct_tex,
                                 direct_irradiance_mu=self.direct_mu_tex, remap=self.photo.remap, grid=self.grid,
+                                coverage=self.coverage if gbuffer is self.gbuffer else None,
+                                object_region=self.object_region,
                                 delta=delta, lpv_mu=lpv_mu, lookup_offset_cells=self.volume_lookup_offset_cells(),
                                 exposure=self.scene.settings.exposure, radiance=self.out_fbo,
                                 variant=self.composite_variant, panel=panel)
@@ -431,8 +445,9 @@ class Renderer:
         self.release_method()
         for mesh in self.real + self.synthetic:
             mesh.release()
-        for part in (self.shadow_maps, self.gbuffer, self.direct, self.photo, self.out_tex, self.out_fbo):
-            part.release()
+        for part in (self.shadow_maps, self.gbuffer, self.coverage, self.direct, self.photo, self.out_tex, self.out_fbo):
+            if part is not None:
+                part.release()
 
     def __enter__(self) -> "Renderer":
         return self

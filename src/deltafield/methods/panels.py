@@ -24,8 +24,13 @@ class FrameImages:
     composite: np.ndarray
     no_illumination: np.ndarray
     delta_only: np.ndarray
-    mask: np.ndarray  # bool (H, W): pixels of O
+    mask: np.ndarray  # bool (H, W): pixels whose centre shows O
     volume_dc: np.ndarray  # (z, y, x, 3) DC coefficient of the delta volume (zeros without one)
+    coverage: np.ndarray | None = None  # float32 (H, W) in [0, 1]: O's share of each pixel (None: the mask's 0 or 1)
+
+    def __post_init__(self):
+        if self.coverage is None:
+            self.coverage = self.mask.astype(np.float32)
 
 
 def read_rgb(tex) -> np.ndarray:
@@ -42,12 +47,14 @@ def images(renderer) -> FrameImages:
     no_illumination = read_rgb(renderer.out_tex)
     mask = to_photo_grid(renderer.photo_remap,
                          renderer.gbuffer.read("pos_id")[..., 3] > len(renderer.real) + 0.5)[0]
+    coverage = None if renderer.coverage is None else coverage_in_photo_grid(renderer.photo_remap,
+                                                                             renderer.coverage.read())
     with real_scene_gbuffer(renderer, "mu") as gbuffer_mu:
         renderer.relight_real_scene(gbuffer_mu)
         renderer.composite("delta_only", gbuffer_mu)
         delta_only = read_rgb(renderer.out_tex)
     return FrameImages(np.asarray(renderer.scene.background_rgb, dtype=np.float32), composite, no_illumination,
-                       delta_only, mask, renderer.volume_dc())
+                       delta_only, mask, renderer.volume_dc(), coverage)
 
 
 @contextmanager
@@ -103,6 +110,15 @@ def real_surfaces(renderer) -> tuple[np.ndarray, np.ndarray]:
     positions = to_photo_grid(renderer.photo_remap, pos_id[..., :3])[0].astype(np.float64)
     positions[ids == 0] = 0.0
     return ids, positions
+
+
+def coverage_in_photo_grid(remap: np.ndarray, coverage: np.ndarray) -> np.ndarray:
+    """O's coverage (G-buffer grid) in the photo's grid, sampled as the composite
+    samples it: bilinear at the lens remap's position, clamped at the edges."""
+    import cv2
+
+    return cv2.remap(coverage.astype(np.float32), remap[..., 0].astype(np.float32), remap[..., 1].astype(np.float32),
+                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
 def to_photo_grid(remap: np.ndarray, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

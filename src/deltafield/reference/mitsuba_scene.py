@@ -4,7 +4,9 @@ The path-traced reference is built from the very Scene object the real-time rend
 draws, so the two can never describe different scenes. Everything here follows
 ``shared/validation/SCHEMA.md`` ("Ground-truth rendering definition"): an OpenCV pinhole
 camera with a box filter over each pixel's square; two-sided Lambertian surfaces with
-flat face normals; ``directional``, ``spot`` and (for a 180 degree spot) ``point``
+the shading normals the real-time renderer draws (``scene/normals.py``: flat face
+normals for the validation scenes, a mesh's smooth normals where its scene asks for
+them); ``directional``, ``spot`` and (for a 180 degree spot) ``point``
 lights; the ``path`` integrator with ``max_depth`` (default 3: camera ray, direct light
 and one diffuse bounce) and ``hide_emitters``. Each in full: docs/reference.md, "What is
 rendered".
@@ -21,6 +23,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..scene.model import Camera, DirectionalLight, MeshInstance, Scene, SpotLight
+from ..scene.normals import corner_normals, face_normals
 
 # Camera ray, direct light, one diffuse bounce: what the validation scenes' gt.npz holds.
 DEFAULT_MAX_DEPTH = 3
@@ -274,7 +277,10 @@ def register_pinhole_plugin() -> None:
 
 
 def mitsuba_mesh(mesh: MeshInstance, shape_id: str):
-    """A Mitsuba mesh in world space with a two-sided Lambertian BSDF and flat normals."""
+    """A Mitsuba mesh in world space with a two-sided Lambertian BSDF and the mesh's
+    shading normals: flat (``face_normals``, the mesh as it is) or smooth (the
+    real-time renderer's triangle soup, each corner with its normal: a crease gives a
+    vertex two normals, which Mitsuba's one normal per vertex holds only split)."""
     import mitsuba as mi
 
     vertices_world = np.asarray(mesh.vertices_world, dtype=np.float32)
@@ -284,18 +290,30 @@ def mitsuba_mesh(mesh: MeshInstance, shape_id: str):
     if faces.min() < 0 or faces.max() >= len(vertices_world):
         raise InputError(f"{shape_id}: triangle indices out of range (mesh has {len(vertices_world)} vertices)")
     textured = mesh.texture_rgb is not None and mesh.uv is not None
+    smooth = mesh.normals != "flat"
+    uv = None if not textured else np.asarray(mesh.uv, dtype=np.float32)
+    normals = None
+    if smooth:
+        # The soup: every face with an area, its corners' own vertices (as gpu/geometry.py draws it).
+        _, keep = face_normals(mesh.vertices_obj, faces)
+        corners = faces[keep].reshape(-1)
+        m = np.asarray(mesh.object_to_world, dtype=np.float64)
+        normals = corner_normals(mesh)[keep].reshape(-1, 3) @ np.linalg.inv(m[:3, :3])  # the inverse transpose
+        normals = (normals / np.linalg.norm(normals, axis=1, keepdims=True)).astype(np.float32)
+        vertices_world, faces = vertices_world[corners], np.arange(len(corners)).reshape(-1, 3)
+        uv = None if uv is None else uv[corners]
 
     props = mi.Properties()
-    # No vertex normals are given, so Mitsuba shades with the geometric normal
-    # already; face_normals states the intent (SCHEMA.md: flat shading).
-    props["face_normals"] = True
+    # Flat: SCHEMA.md's shading, the geometric normal (which Mitsuba takes without
+    # vertex normals already; face_normals states the intent).
+    props["face_normals"] = not smooth
     props["bsdf"] = mi.load_dict(_two_sided_diffuse(mesh))
     out = mi.Mesh(
         shape_id,
         len(vertices_world),
         len(faces),
         props=props,
-        has_vertex_normals=False,
+        has_vertex_normals=smooth,
         has_vertex_texcoords=textured,
     )
     params = mi.traverse(out)
@@ -303,8 +321,9 @@ def mitsuba_mesh(mesh: MeshInstance, shape_id: str):
     index_array = type(params["faces"])
     params["vertex_positions"] = float_array(vertices_world.ravel())
     params["faces"] = index_array(faces.astype(np.uint32).ravel())
+    if smooth:
+        params["vertex_normals"] = float_array(normals.ravel())
     if textured:
-        uv = np.asarray(mesh.uv, dtype=np.float32)
         params["vertex_texcoords"] = float_array(uv.ravel())
     params.update()
     return out

@@ -12,10 +12,9 @@ sphere facing the card (lit by its red bounce only) is in view. The "photo" is a
 from __future__ import annotations
 
 import numpy as np
-import trimesh
 
 from .model import Camera, DirectionalLight, MeshInstance, Scene, Settings
-from .shapes import quad_mesh
+from .shapes import quad_mesh, sphere_mesh, sphere_normals
 
 TABLE_ALBEDO = (0.75, 0.75, 0.75)
 CARD_ALBEDO = (0.85, 0.06, 0.05)
@@ -47,11 +46,11 @@ def demo_scene(width: int = 640, height: int = 480, settings: Settings | None = 
     # The card: a quad in the y-z plane at x = -0.22 facing +x, 0.5 m tall.
     card_to_world = np.array([[0, 1, 0, -0.22], [-1, 0, 0, 0.25], [0, 0, 1, 0.0], [0, 0, 0, 1]], dtype=np.float64)
     card = _quad("red_card", 0.5, 0.9, card_to_world, CARD_ALBEDO)
-    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.1)
+    sphere_vertices, sphere_faces = sphere_mesh(0.1)
     sphere_to_world = np.eye(4)
     sphere_to_world[:3, 3] = (-0.07, 0.1, 0.02)
-    obj = MeshInstance("yellow_sphere", np.asarray(sphere.vertices), np.asarray(sphere.faces), sphere_to_world,
-                       np.array(OBJECT_ALBEDO))
+    obj = MeshInstance("yellow_sphere", sphere_vertices, sphere_faces, sphere_to_world, np.array(OBJECT_ALBEDO),
+                       normals_obj=sphere_normals(sphere_vertices))
     elevation, azimuth = np.radians(30.0), np.radians(50.0)
     towards_light = np.array([np.sin(azimuth) * np.cos(elevation), np.sin(elevation), np.cos(azimuth) * np.cos(elevation)])
     light = DirectionalLight(-towards_light, np.array([3.0, 3.0, 3.0]))

@@ -218,7 +218,7 @@ def _object(obj: _ObjectJSON, path: Path, field: str) -> MeshInstance:
     if obj.type == "mesh":
         if not obj.file:
             raise InputError(f"{path}: {field}.file: a mesh object needs a file")
-        _, vertices, faces = read_mesh(path.parent / obj.file, f"{path}: {field}.file")
+        _, vertices, faces, _ = read_mesh(path.parent / obj.file, f"{path}: {field}.file")
     else:
         want = 2 if obj.type == "quad" else 3
         if obj.size is None or len(obj.size) != want:
@@ -233,6 +233,9 @@ def _object(obj: _ObjectJSON, path: Path, field: str) -> MeshInstance:
         faces=faces,
         object_to_world=o2w,
         albedo_rgb=albedo,
+        # SCHEMA.md: the shading normal is the geometric face normal (flat shading),
+        # whatever normals a mesh file holds.
+        normals="flat",
     )
 
 

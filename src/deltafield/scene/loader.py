@@ -21,7 +21,7 @@ from ..imageio import read_image_linear, srgb_to_linear
 from .gtjson import load_gt_scene
 from .model import Camera, DirectionalLight, MeshInstance, Scene, Settings, SpotLight, VolumeBounds
 from .reading import (intrinsic_matrix, object_transform, placed_mesh, read_mesh, read_scene_text, rigid_pose,
-                      shape_mesh, unit_vector)
+                      shape_mesh, shape_normals, unit_vector)
 from .schema import FromMarkerSpec, ObjectSpec, scene_spec_model
 from .settings_schema import SettingsProblem, resolve_settings
 
@@ -249,8 +249,10 @@ def _object(o: ObjectSpec, resolve, field: str, source: str) -> MeshInstance:
     albedo = np.array(o.albedo if isinstance(o.albedo, tuple) else (0.8, 0.8, 0.8), dtype=np.float64)
     if o.shape is not None:
         verts, faces = shape_mesh(o.shape, o.size)
+        normals = shape_normals(o.shape, verts)
     else:
-        mesh, verts, faces = read_mesh(resolve(o.mesh), f"{source}: {field}.mesh", material=o.albedo == "mesh")
+        mesh, verts, faces, normals = read_mesh(resolve(o.mesh), f"{source}: {field}.mesh",
+                                                material=o.albedo == "mesh")
         uv, texture, mesh_albedo = _mesh_appearance(mesh, len(verts))
         if o.albedo == "mesh":
             if texture is None and mesh_albedo is None:
@@ -264,7 +266,8 @@ def _object(o: ObjectSpec, resolve, field: str, source: str) -> MeshInstance:
     # A mesh file's degenerate or far-flung geometry is the file's: name it.
     where = f"{source}: {field}" if o.mesh is None else f"{source}: {field}.mesh: {resolve(o.mesh)}"
     placed_mesh(o.name or field, verts, faces, m, where)
-    return MeshInstance(o.name or field, verts, faces, m, albedo, uv, texture)
+    return MeshInstance(o.name or field, verts, faces, m, albedo, uv, texture, normals=o.normals,
+                        normals_obj=normals if o.normals == "smooth" else None)
 
 
 def _mesh_appearance(mesh, n_vertices: int):

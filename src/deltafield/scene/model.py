@@ -8,7 +8,7 @@ linear RGB. Matrices are 4x4 row-major acting on column vectors.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -61,7 +61,11 @@ class MeshInstance:
     """A triangle mesh placed in the world with a Lambertian, two-sided material.
 
     ``texture_rgb`` (linear, row 0 = top of the image) with ``uv`` overrides
-    ``albedo_rgb`` where present.
+    ``albedo_rgb`` where present. ``normals`` is how it is shaded: "smooth", with
+    ``normals_obj`` (its own vertex normals: a file's, a shape's analytic ones; rows of
+    NaN where it has none) or, without, normals computed with a crease angle; "flat",
+    its face normals (``scene/normals.py``). Geometry (volumes, surfels, occlusion)
+    always takes the faces' own.
     """
 
     name: str
@@ -71,6 +75,8 @@ class MeshInstance:
     albedo_rgb: np.ndarray  # (3,) linear diffuse reflectance in [0, 1]
     uv: np.ndarray | None = None  # (V, 2)
     texture_rgb: np.ndarray | None = None  # (H, W, 3) float32 linear
+    normals: Literal["smooth", "flat"] = "smooth"
+    normals_obj: np.ndarray | None = None  # (V, 3) object space, for "smooth"
 
     @property
     def vertices_world(self) -> np.ndarray:

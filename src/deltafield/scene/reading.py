@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import InputError
 from .mesh_checks import check_mesh_body, check_mesh_material
 from .schema import MAX_COORDINATE
-from .shapes import box_mesh, quad_mesh
+from .shapes import box_mesh, quad_mesh, sphere_mesh, sphere_normals
 
 
 def read_scene_text(path: Path) -> str:
@@ -90,16 +90,20 @@ def shape_mesh(shape: str, size: Sequence[float]) -> tuple[np.ndarray, np.ndarra
     if shape == "box":
         return box_mesh(*size)
     if shape == "sphere":
-        import trimesh
-
-        sphere = trimesh.creation.icosphere(subdivisions=3, radius=size[0])
-        return np.asarray(sphere.vertices), np.asarray(sphere.faces)
+        return sphere_mesh(size[0])
     raise ValueError(f"unknown shape {shape!r}")
 
 
+def shape_normals(shape: str, vertices: np.ndarray) -> np.ndarray | None:
+    """(V, 3) a shape's own smooth normals: the sphere's analytic ones; None for the
+    quad and the box, whose crease-angle normals are their faces' (scene/normals.py)."""
+    return sphere_normals(vertices) if shape == "sphere" else None
+
+
 def read_mesh(mesh_path: Path, where: str, material: bool = False):
-    """``(mesh, vertices, faces)`` of a triangle mesh file: the trimesh object (for its
-    material), vertices (V, 3) float64 and faces (F, 3) int64.
+    """``(mesh, vertices, faces, normals)`` of a triangle mesh file: the trimesh object
+    (for its material), vertices (V, 3) float64, faces (F, 3) int64 and the file's own
+    vertex normals (:func:`file_normals`: (V, 3) float64, or None where it has none).
 
     ``process=False`` keeps the file's triangles as they are (no merging or dropping),
     so that every renderer sees the very same faces. A file whose body holds less
@@ -115,7 +119,9 @@ def read_mesh(mesh_path: Path, where: str, material: bool = False):
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            mesh = trimesh.load(str(mesh_path), force="mesh", process=False)
+            # What trimesh.load(force="mesh") does, the scene kept for the file's normals.
+            loaded = trimesh.load_scene(str(mesh_path), process=False)
+            mesh = loaded.to_mesh()
     except Exception as exc:  # trimesh raises many kinds for unreadable files
         raise InputError(f"{where}: cannot read mesh {mesh_path} ({exc})") from None
     for caught_warning in caught:
@@ -145,7 +151,41 @@ def read_mesh(mesh_path: Path, where: str, material: bool = False):
         raise InputError(f"{where}: {mesh_path} has NaN or Inf vertices")
     if material:
         check_mesh_material(mesh_path, where)
-    return mesh, vertices, faces
+    return mesh, vertices, faces, file_normals(loaded, len(vertices))
+
+
+def file_normals(loaded, vertex_count: int) -> np.ndarray | None:
+    """The vertex normals a mesh file gives (OBJ ``vn``, glTF ``NORMAL``, PLY ``nx ny
+    nz``), (V, 3) in the order of ``loaded.to_mesh()``'s vertices, each of the file's
+    meshes turned by its node's transform (the inverse transpose); rows of NaN for a mesh
+    the file gives none; None where none of them has any.
+
+    trimesh keeps a file's normals in its mesh's cache (what its own exporters read:
+    ``"vertex_normals" in mesh._cache``) and computes them where absent; the copies
+    ``to_mesh`` concatenates drop that cache, so that its ``vertex_normals`` are always
+    trimesh's own, computed from the faces. They are read here from the loaded scene
+    before, in the order ``to_mesh`` puts the meshes (``Scene.dump``: every geometry
+    node's mesh, the meshes alone).
+    """
+    import trimesh
+
+    rows, given = [], False
+    for node in loaded.graph.nodes_geometry:
+        transform, name = loaded.graph[node]
+        geometry = loaded.geometry[name]
+        if not isinstance(geometry, trimesh.Trimesh):
+            continue
+        linear = np.asarray(transform, dtype=np.float64)[:3, :3]
+        own = geometry._cache["vertex_normals"] if "vertex_normals" in geometry._cache else None
+        if own is None or np.shape(own) != (len(geometry.vertices), 3) or abs(np.linalg.det(linear)) < 1e-300:
+            rows.append(np.full((len(geometry.vertices), 3), np.nan))
+            continue
+        with np.errstate(over="ignore", invalid="ignore"):
+            rows.append(np.asarray(own, dtype=np.float64) @ np.linalg.inv(linear))
+        given = True
+    if not given or sum(len(r) for r in rows) != vertex_count:
+        return None
+    return np.concatenate(rows)
 
 
 # The scene file's rule for every coordinate (schema.MAX_COORDINATE, 1000 km),

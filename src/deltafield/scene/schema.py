@@ -93,6 +93,10 @@ class ObjectSpec(Strict):
     # "from_photo" (real objects only): estimated from the background photo under the
     # (registered) lights, one RGB value per mesh (deltafield.capture.registration).
     albedo: RGB | Literal["mesh", "from_photo"] = (0.8, 0.8, 0.8)
+    # Shading normals: "smooth", the mesh's own vertex normals (a file's; the sphere's
+    # analytic ones) or, where it has none, computed with a crease angle; "flat", its
+    # face normals (scene/normals.py).
+    normals: Literal["smooth", "flat"] = "smooth"
 
     @model_validator(mode="after")
     def _one_geometry(self):

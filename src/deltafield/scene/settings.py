@@ -142,6 +142,11 @@ class Settings:
         16, "an environment light median-cut into this many directional lights, each with its own shadow maps: "
         "what the methods that need point lights draw, and what lights the photo a scene renders of its real scene "
         "(`render_real_scene`)", ge=1, le=4096)
+    coverage_samples: Literal[1, 2, 4, 8, 16] = setting(
+        16, "samples per pixel of O's coverage: O's edges are blended over the delta-lit photo by the share of a "
+        "pixel's samples O covers, and `mask.png` holds that share; multisampled as far as the GL holds "
+        "(GL_MAX_SAMPLES), the rest by drawing the coverage at 2 or 4 times the pixels per side, so at least "
+        "this many; 1: no antialiasing, O's pixels replace the photo's whole", unit="samples")
     light_registration: Literal["off", "scale", "scale_and_white_balance"] = setting(
         "off", "scale (and white-balance) the lights so that the render of the real scene matches the photo in "
         "a least-squares sense (needs a background image; reported in `timings.json`)")

@@ -1,8 +1,11 @@
-"""Analytic shapes of the validation scene format (``gt-scene/1``, see SCHEMA.md).
+"""Analytic shapes of the validation scene format (``gt-scene/1``, see SCHEMA.md) and
+the scene file's sphere.
 
-Both return ``(vertices, faces)``: vertices (V, 3) float64 in object space,
+Each returns ``(vertices, faces)``: vertices (V, 3) float64 in object space,
 metres; faces (F, 3) int64, counter-clockwise seen from the front, so that
-``cross(v1 - v0, v2 - v0)`` is the outward (front) normal.
+``cross(v1 - v0, v2 - v0)`` is the outward (front) normal. The sphere's smooth
+normals are its analytic ones (:func:`sphere_normals`); the quad's and the box's
+come out flat from the crease angle (``scene/normals.py``).
 """
 
 from __future__ import annotations
@@ -53,3 +56,18 @@ def box_mesh(size_x_m: float, size_y_m: float, size_z_m: float) -> tuple[np.ndar
         dtype=np.int64,
     )
     return vertices, faces
+
+
+def sphere_mesh(radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Sphere of ``radius_m`` centred at the origin: trimesh's icosphere, 3 subdivisions
+    (642 vertices, 1280 triangles, wound outwards)."""
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=float(radius_m))
+    return np.asarray(sphere.vertices, dtype=np.float64), np.asarray(sphere.faces, dtype=np.int64)
+
+
+def sphere_normals(vertices: np.ndarray) -> np.ndarray:
+    """(V, 3) the analytic normals of a sphere centred at the origin: its vertices' directions."""
+    v = np.asarray(vertices, dtype=np.float64)
+    return v / np.linalg.norm(v, axis=1, keepdims=True)

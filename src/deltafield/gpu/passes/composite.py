@@ -32,6 +32,8 @@ class CompositePass(RenderPass):
              "direct_irradiance": "shadow-mapped direct irradiance with rho's maps",
              "direct_irradiance_mu": "the same with mu's maps (shadow_mapped_delta)",
              "remap": "photo pixel -> pinhole pixel (lens distortion)", "grid": "LPVGrid (volumes)",
+             "coverage": "O's coverage of the G-buffer's pixels (a CoverageTarget), or None: O's pixels whole",
+             "object_region": "(x, y, width, height) G-buffer pixels O can cover (with coverage)",
              "delta": "SHVolumes of the delta, triples (what real surfaces read, the indirect part); or None",
              "lpv_mu": "SHVolumes of the LPV of mu (lights O); or None",
              "lookup_offset_cells": "where receivers read the volumes, along their normal (cells; volume variants)",
@@ -52,8 +54,8 @@ class CompositePass(RenderPass):
     def make_target(self, size):
         return colour_target(self.ctx, size, "composite")
 
-    def run(self, *, background, gbuffer, direct_irradiance, direct_irradiance_mu, remap, grid, delta, lpv_mu,
-            lookup_offset_cells: float | None, exposure: float, radiance, variant: CompositeVariant,
+    def run(self, *, background, gbuffer, direct_irradiance, direct_irradiance_mu, remap, grid, coverage,
+            object_region, delta, lpv_mu, lookup_offset_cells: float | None, exposure: float, radiance, variant: CompositeVariant,
             panel: str) -> None:
         import moderngl
 
@@ -64,6 +66,9 @@ class CompositePass(RenderPass):
         samplers = {"u_background": background, "u_pos_id": gbuffer.pos_id, "u_normal": gbuffer.normal,
                     "u_albedo": gbuffer.albedo, "u_direct_irradiance": direct_irradiance,
                     "u_direct_irradiance_mu": direct_irradiance_mu, "u_remap": remap}
+        # Without coverage it is not read, but its sampler needs a 2D texture of its own unit (a stale unit
+        # shared with a 3D sampler is an error at the draw).
+        samplers["u_coverage"] = coverage.fine if coverage is not None else background
         volumes = []
         if delta is not None:
             volumes += [("u_delta", delta.textures[0]), ("u_delta_ind", delta.textures[1])]
@@ -78,4 +83,10 @@ class CompositePass(RenderPass):
         prog["u_exposure"].value = float(exposure)
         prog["u_mode"].value = PANELS[panel]
         prog["u_gbuffer_size"].value = gbuffer.size
+        if "u_use_coverage" in prog:
+            prog["u_use_coverage"].value = coverage is not None
+        if "u_coverage_scale" in prog:
+            prog["u_coverage_scale"].value = coverage.scale if coverage is not None else 1
+            prog["u_object_region"].value = tuple(object_region) if object_region is not None else \
+                (0, 0, *gbuffer.size)
         vao.render(moderngl.TRIANGLES, vertices=3)

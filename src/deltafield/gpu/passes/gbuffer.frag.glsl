@@ -15,8 +15,15 @@ uniform bool u_synthetic;
 
 void main() {
     vec3 n = normalize(v_normal_world);
-    if (dot(n, u_camera_centre_world - v_pos_world) < 0.0) {
-        n = -n;   // two-sided: we see the side facing us
+    // Two-sided: we see the side of the triangle facing us, and the shading normal is
+    // turned to that side by the triangle's own normal (a smooth normal near a
+    // silhouette may face away while the triangle faces us).
+    vec3 to_camera = u_camera_centre_world - v_pos_world;
+    vec3 g = cross(dFdx(v_pos_world), dFdy(v_pos_world));
+    float facing = dot(g, to_camera);
+    float agree = facing != 0.0 ? sign(dot(n, g)) * sign(facing) : dot(n, to_camera);
+    if (agree < 0.0) {
+        n = -n;
     }
     out_pos_id = vec4(v_pos_world, u_object_id);
     out_normal = vec4(n, 0.0);

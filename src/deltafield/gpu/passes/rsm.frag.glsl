@@ -33,8 +33,15 @@ void main() {
         float omega = u_texel_tan_size * u_texel_tan_size / pow(1.0 + dot(tan_xy, tan_xy), 1.5);
         flux_in = u_light_rgb * spot_falloff(travel) * omega;
     }
-    if (dot(n, travel) > 0.0) {
-        n = -n;   // two-sided surfaces: the lit side faces the light
+    // Two-sided surfaces: the lit side faces the light. The triangle's own normal says
+    // which side that is, and the shading normal is turned to it: a smooth normal near
+    // the terminator may face away from the light while its triangle faces it, and
+    // turned by its own sign it would send that texel's VPL into the object.
+    vec3 g = cross(dFdx(v_pos_world), dFdy(v_pos_world));
+    float facing = -dot(g, travel);
+    float agree = facing != 0.0 ? sign(dot(n, g)) * sign(facing) : -dot(n, travel);
+    if (agree < 0.0) {
+        n = -n;
     }
     vec3 albedo = material_albedo(v_uv);
     out_pos_id = vec4(v_pos_world, u_object_id);
