@@ -101,3 +101,14 @@ def sides_2d(info: dict) -> dict[str, int]:
 def max_2d_side(ctx) -> int:
     """The largest side of a 2D target ``ctx`` can draw into."""
     return min(sides_2d(ctx.info).values(), default=4096)
+
+
+def in_context(method):
+    """A method of an object holding ``self.ctx`` run with that context current (a process may hold several)."""
+    import functools
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        activate(self.ctx)
+        return method(self, *args, **kwargs)
+    return wrapper

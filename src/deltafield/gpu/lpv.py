@@ -193,3 +193,8 @@ class SHVolumes:
         for triple in self.textures:
             for tex in triple:
                 tex.release()
+
+
+def boxes_overlap(a, b) -> bool:
+    """Whether the boxes ``a`` and ``b``, each (lo, hi) world corners, share a point."""
+    return bool(np.all(a[0] <= b[1]) and np.all(b[0] <= a[1]))

@@ -13,19 +13,17 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import functools
 import time
 from typing import ClassVar
 
 import numpy as np
 
 from ..gpu import camera as cam
-from ..gpu.context import activate, check_gl_error, create_context, park, renderer_string
+from ..gpu.context import activate, check_gl_error, create_context, in_context, park, renderer_string
 from ..gpu.geometry import upload
 from ..gpu.lightview import light_view
-from ..gpu.lpv import grid_for, scene_bounds
+from ..gpu.lpv import boxes_overlap, grid_for, scene_bounds
 from ..gpu.passes.composite import CompositePass, CompositeVariant
-from ..gpu.passes.coverage import CoveragePass, screen_box
 from ..gpu.passes.gbuffer import GBufferPass
 from ..gpu.passes.rsm import RSMPass
 from ..gpu.passes.shade import ShadePass
@@ -35,19 +33,11 @@ from ..scene.model import Scene
 from . import panels
 from .direct_light import DirectLight
 from .light_maps import LightMaps, ShadowMaps
+from .object_coverage import ObjectCoverage
 from .panels import FrameImages, read_rgb  # noqa: F401  (the frame's names, imported from here too)
 from .photo import Photo, check_new_camera, register_to_photo
 
 STAGES = ("rsm", "inject", "propagate", "gbuffer", "composite")
-
-
-def in_context(method):
-    """Run a renderer method with its context current: a process may hold several."""
-    @functools.wraps(method)
-    def wrapper(self, *args, **kwargs):
-        activate(self.ctx)
-        return method(self, *args, **kwargs)
-    return wrapper
 
 
 class Renderer:
@@ -91,7 +81,6 @@ class Renderer:
         self.rsm_pass = RSMPass.shared(self.ctx)
         self.shade_pass = ShadePass.shared(self.ctx)
         self.composite_pass = CompositePass.shared(self.ctx)
-        self.coverage_pass = CoveragePass.shared(self.ctx)
         # The renderer's own copy: moving lights or O never changes the caller's scene.
         self.scene = copy.copy(scene)
         # The lights the method makes of an environment come after the scene's own
@@ -119,7 +108,7 @@ class Renderer:
         self.real = [upload(ctx, m, i + 1, False) for i, m in enumerate(scene.real)]
         # An object outside the volume has no delta to store: it takes no part.
         self.synthetic_inside = [m for m in scene.synthetic
-                                 if _overlaps(m.bounds_world(), (self.grid.origin_world, self.grid.max_world))]
+                                 if boxes_overlap(m.bounds_world(), (self.grid.origin_world, self.grid.max_world))]
         self.synthetic = [upload(ctx, m, len(self.real) + i + 1, True) for i, m in enumerate(self.synthetic_inside)]
         self.scene_lo, self.scene_hi = scene_bounds(scene)
         self.object_points_world = (np.concatenate([m.vertices_world for m in self.synthetic_inside])
@@ -133,9 +122,9 @@ class Renderer:
                                       len(scene.lights) if self.keeps_light_side else 0)
         size = (scene.camera.width, scene.camera.height)
         self.gbuffer = self.gbuffer_pass.make_targets(size, "rho")
-        # O's coverage of each pixel, for its antialiased edges (none with one sample: O's pixels whole).
-        self.coverage = (self.coverage_pass.make_target(size, s.coverage_samples)
-                         if s.coverage_samples > 1 and self.synthetic else None)
+        # O's coverage of each pixel, for its antialiased edges (None: O's pixels whole).
+        self.coverage = (ObjectCoverage(ctx, size, s.coverage_samples, self.object_points_world)
+                         if ObjectCoverage.wanted(s, self.synthetic) else None)
         self.direct = DirectLight(ctx, size, s.rsm_resolution, self.object_points_world, (self.scene_lo, self.scene_hi))
         self.direct_tex, self.direct_fbo = self.direct.rho_tex, self.direct.rho_fbo
         self.direct_mu_tex, self.direct_mu_fbo = self.direct.mu_tex, self.direct.mu_fbo
@@ -152,10 +141,8 @@ class Renderer:
         self.z_near, self.z_far = cam.depth_range(camera, self.scene_lo, self.scene_hi,
                                                   (self.grid.origin_world, self.grid.max_world))
         self.clip_from_world = cam.clip_from_world(camera, self.z_near, self.z_far)
-        # The pixels O can cover: its coverage is drawn there only.
-        self.object_region = None if self.object_points_world is None else screen_box(
-            self.clip_from_world, self.object_points_world.min(axis=0), self.object_points_world.max(axis=0),
-            (camera.width, camera.height))
+        if self.coverage is not None:
+            self.coverage.place(self.clip_from_world)
 
     def _views(self, lights=None) -> list:
         """The LightViews of the scene's lights (or of ``lights``)."""
@@ -267,8 +254,7 @@ class Renderer:
             self.gbuffer_pass.run(meshes=self.real + self.synthetic, clip_from_world=self.clip_from_world,
                                   camera_centre_world=self.scene.camera.centre_world, gbuffer=self.gbuffer)
             if self.coverage is not None:
-                self.coverage_pass.run(meshes=self.real + self.synthetic, clip_from_world=self.clip_from_world,
-                                       region=self.object_region, target=self.coverage)
+                self.coverage.draw(self.real + self.synthetic, self.clip_from_world)
         reuse = self.keeps_light_side and self._light_side_current
         if not reuse:
             self.begin_frame(stage)
@@ -327,8 +313,8 @@ class Renderer:
         delta, lpv_mu = self.composite_volumes()
         self.composite_pass.run(background=self.photo.background, gbuffer=gbuffer, direct_irradiance=self.direct_tex,
                                 direct_irradiance_mu=self.direct_mu_tex, remap=self.photo.remap, grid=self.grid,
-                                coverage=self.coverage if gbuffer is self.gbuffer else None,
-                                object_region=self.object_region,
+                                coverage=self.coverage.target if self.coverage and gbuffer is self.gbuffer else None,
+                                object_region=self.coverage.region if self.coverage else None,
                                 delta=delta, lpv_mu=lpv_mu, lookup_offset_cells=self.volume_lookup_offset_cells(),
                                 exposure=self.scene.settings.exposure, radiance=self.out_fbo,
                                 variant=self.composite_variant, panel=panel)
@@ -454,7 +440,3 @@ class Renderer:
 
     def __exit__(self, *exc) -> None:
         self.release()
-
-
-def _overlaps(a, b) -> bool:
-    return bool(np.all(a[0] <= b[1]) and np.all(b[0] <= a[1]))

@@ -47,8 +47,8 @@ def images(renderer) -> FrameImages:
     no_illumination = read_rgb(renderer.out_tex)
     mask = to_photo_grid(renderer.photo_remap,
                          renderer.gbuffer.read("pos_id")[..., 3] > len(renderer.real) + 0.5)[0]
-    coverage = None if renderer.coverage is None else coverage_in_photo_grid(renderer.photo_remap,
-                                                                             renderer.coverage.read())
+    # as the composite reads it: the G-buffer pixel each photo pixel maps to
+    coverage = None if renderer.coverage is None else to_photo_grid(renderer.photo_remap, renderer.coverage.read())[0]
     with real_scene_gbuffer(renderer, "mu") as gbuffer_mu:
         renderer.relight_real_scene(gbuffer_mu)
         renderer.composite("delta_only", gbuffer_mu)
@@ -110,15 +110,6 @@ def real_surfaces(renderer) -> tuple[np.ndarray, np.ndarray]:
     positions = to_photo_grid(renderer.photo_remap, pos_id[..., :3])[0].astype(np.float64)
     positions[ids == 0] = 0.0
     return ids, positions
-
-
-def coverage_in_photo_grid(remap: np.ndarray, coverage: np.ndarray) -> np.ndarray:
-    """O's coverage (G-buffer grid) in the photo's grid, sampled as the composite
-    samples it: bilinear at the lens remap's position, clamped at the edges."""
-    import cv2
-
-    return cv2.remap(coverage.astype(np.float32), remap[..., 0].astype(np.float32), remap[..., 1].astype(np.float32),
-                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
 def to_photo_grid(remap: np.ndarray, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

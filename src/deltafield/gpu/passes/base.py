@@ -26,6 +26,8 @@ class RenderPass:
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
+        if "name" not in cls.__dict__:  # a kind of pass (MeshPass), not a pass
+            return
         if "run" not in cls.__dict__:
             raise TypeError(f"pass {cls.__name__} defines no run()")
         run = inspect.signature(cls.run)
@@ -45,6 +47,19 @@ class RenderPass:
         if key not in extra:
             extra[key] = cls(ctx)
         return extra[key]
+
+
+class MeshPass(RenderPass):
+    """A pass that draws meshes with ``passes/<program>.frag.glsl`` after the shared
+    ``mesh.vert.glsl`` (the G-buffer's, the coverage's)."""
+
+    program: ClassVar[str]
+
+    def __init__(self, ctx):
+        super().__init__(ctx)
+        from .. import programs
+
+        self.prog = programs.program(ctx, self.program, ("vert", "frag"), vertex="mesh")
 
 
 def bind_textures(prog, textures: dict, first_unit: int = 0) -> None:
@@ -72,3 +87,18 @@ def colour_target(ctx, size, label: str):
     tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
     tex.label = label
     return tex, ctx.framebuffer(color_attachments=[tex])
+
+
+def draw_meshes(ctx, prog, meshes, clip_from_world, per_mesh) -> None:
+    """Draw ``meshes`` with ``prog`` into the framebuffer in use, depth-tested,
+    seen through ``clip_from_world``: each with its material's uniforms and those
+    ``per_mesh(mesh)`` sets (the G-buffer's and the coverage's mesh loop)."""
+    import moderngl
+
+    ctx.enable_only(moderngl.DEPTH_TEST)
+    prog["u_clip_from_world"].write(clip_from_world.T.astype("f4").tobytes())
+    for mesh in meshes:
+        mesh.set_material_uniforms(prog, texture_unit=0)
+        per_mesh(mesh)
+        mesh.vao_for(ctx, prog).render(moderngl.TRIANGLES)
+    ctx.disable(moderngl.DEPTH_TEST)

@@ -14,9 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import programs
 from ..context import max_2d_side
-from .base import RenderPass
+from .base import MeshPass, draw_meshes
 
 
 def sample_layout(samples: int, max_multisamples: int, max_scale: int = 4,
@@ -89,15 +88,11 @@ class CoverageTarget:
             obj.release()
 
 
-class CoveragePass(RenderPass):
-    name = "coverage"
+class CoveragePass(MeshPass):
+    name = program = "coverage"
     reads = {"meshes": "GPU meshes to draw (real and O)", "clip_from_world": "the camera's 4x4 view-projection",
              "region": "(x, y, width, height) camera pixels O can cover (screen_box), or None: all"}
     writes = {"target": "CoverageTarget (cleared first, then resolved)"}
-
-    def __init__(self, ctx):
-        super().__init__(ctx)
-        self.prog = programs.program(ctx, "coverage", ("vert", "frag"), vertex="mesh")
 
     def make_target(self, size: tuple[int, int], samples: int) -> CoverageTarget:
         import moderngl
@@ -121,8 +116,6 @@ class CoveragePass(RenderPass):
         return CoverageTarget(samples, multisamples, scale, draw_fbo, fbo, fine, held, size)
 
     def run(self, *, meshes, clip_from_world, region, target: CoverageTarget) -> None:
-        import moderngl
-
         ctx, prog, draw = self.ctx, self.prog, target.draw_fbo
         k = target.scale
         draw.use()
@@ -131,13 +124,10 @@ class CoveragePass(RenderPass):
         draw.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         # Only where O can be: every other pixel keeps the clear's zero coverage.
         draw.scissor = None if region is None else tuple(int(c) * k for c in region)
-        ctx.enable_only(moderngl.DEPTH_TEST)
-        prog["u_clip_from_world"].write(clip_from_world.T.astype("f4").tobytes())
-        for mesh in meshes:
-            mesh.set_material_uniforms(prog, texture_unit=0)
+
+        def on_object(mesh):
             prog["u_synthetic"].value = mesh.synthetic
-            mesh.vao_for(ctx, prog).render(moderngl.TRIANGLES)
-        ctx.disable(moderngl.DEPTH_TEST)
+        draw_meshes(ctx, prog, meshes, clip_from_world, on_object)
         draw.scissor = None
         if draw is not target.fbo:
             ctx.copy_framebuffer(target.fbo, draw)  # the resolve: the mean of each fine pixel's samples

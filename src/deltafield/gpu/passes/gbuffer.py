@@ -7,8 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import programs
-from .base import RenderPass
+from .base import MeshPass, draw_meshes
 
 
 @dataclass
@@ -31,16 +30,12 @@ class GBuffer:
             t.release()
 
 
-class GBufferPass(RenderPass):
-    name = "gbuffer"
+class GBufferPass(MeshPass):
+    name = program = "gbuffer"
     reads = {"meshes": "GPU meshes to draw (real, and O for rho)",
              "clip_from_world": "the camera's 4x4 view-projection",
              "camera_centre_world": "where normals are turned towards"}
     writes = {"gbuffer": "GBuffer (cleared first)"}
-
-    def __init__(self, ctx):
-        super().__init__(ctx)
-        self.prog = programs.program(ctx, "gbuffer", ("vert", "frag"), vertex="mesh")
 
     def make_targets(self, size: tuple[int, int], label: str) -> GBuffer:
         import moderngl
@@ -54,18 +49,13 @@ class GBufferPass(RenderPass):
         return GBuffer(*texs, depth, fbo, size)
 
     def run(self, *, meshes, clip_from_world, camera_centre_world, gbuffer: GBuffer) -> None:
-        import moderngl
-
-        ctx, prog = self.ctx, self.prog
+        prog = self.prog
         gbuffer.fbo.use()
         gbuffer.fbo.viewport = (0, 0, *gbuffer.size)
         gbuffer.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        ctx.enable_only(moderngl.DEPTH_TEST)
-        prog["u_clip_from_world"].write(clip_from_world.T.astype("f4").tobytes())
         prog["u_camera_centre_world"].value = tuple(float(c) for c in camera_centre_world)
-        for mesh in meshes:
-            mesh.set_material_uniforms(prog, texture_unit=0)
+
+        def ids(mesh):
             prog["u_object_id"].value = mesh.object_id
             prog["u_synthetic"].value = mesh.synthetic
-            mesh.vao_for(ctx, prog).render(moderngl.TRIANGLES)
-        ctx.disable(moderngl.DEPTH_TEST)
+        draw_meshes(self.ctx, prog, meshes, clip_from_world, ids)
