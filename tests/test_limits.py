@@ -60,18 +60,6 @@ class Allocations:
                 self.now -= self.live.pop(id(obj), 0)
                 _release(obj)
             monkeypatch.setattr(cls, "release", release)
-        build_2d = moderngl.Texture.build_mipmaps
-
-        chained: set[int] = set()
-
-        def build_mipmaps_2d(tex, base=0, max_level=1000):
-            if id(tex) not in chained:  # the chain's storage is made once; building again refills it
-                chained.add(id(tex))
-                w, h = tex.size
-                chain = sum(max(1, w >> level) * max(1, h >> level) for level in range(1, max_level + 1))
-                self._add(tex, chain * tex.components * BYTES[tex.dtype], grow=True)
-            return build_2d(tex, base, max_level)
-        monkeypatch.setattr(moderngl.Texture, "build_mipmaps", build_mipmaps_2d)
         build = moderngl.Texture3D.build_mipmaps
 
         def build_mipmaps(tex, *args, **kw):

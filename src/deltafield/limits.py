@@ -156,19 +156,14 @@ def light_count(scene) -> int:
 
 
 def coverage_bytes(scene) -> int:
-    """O's coverage (gpu/passes/coverage.py): an 8-bit texture and a depth target ``scale``
-    times the camera's side, and with multisampling an 8-bit colour of as many samples."""
-    from .gpu.passes.coverage import is_software, largest_scale, sample_layout
+    """O's coverage target (gpu/passes/coverage.py), where the renderer makes one."""
+    from .gpu.passes import coverage
+    from .methods.object_coverage import ObjectCoverage
 
-    if scene.settings.coverage_samples == 1 or not scene.synthetic:
+    if not ObjectCoverage.wanted(scene.settings, scene.synthetic):
         return 0
-    limits = gl_limits()
-    size = (scene.camera.width, scene.camera.height)
-    multisamples, scale = sample_layout(scene.settings.coverage_samples, int(limits.get("GL_MAX_SAMPLES") or 1),
-                                        largest_scale(size, _max_2d(limits) or 4096),
-                                        is_software(str(limits.get("GL_RENDERER", ""))))
-    fine = size[0] * scale * size[1] * scale
-    return fine + fine * DEPTH * multisamples + (fine * multisamples if multisamples > 1 else 0)
+    return coverage.coverage_bytes(scene.settings.coverage_samples, (scene.camera.width, scene.camera.height),
+                                   gl_limits())
 
 
 def gbuffer_bytes(scene) -> int:
@@ -196,7 +191,6 @@ def gpu_objects(scene, cost: MethodCost | None = None) -> dict[str, int]:
         "each light's shadow maps, kept": kept_depths,
         # G-buffer; direct irradiance of rho and mu and the composite; photo (RGB) and lens remap (RG)
         "camera targets": gbuffer + pixels * (3 * RGBA32F + 3 * F32 + 2 * F32),
-        # O's coverage: a multisampled 8-bit colour and depth, resolved to one 8-bit channel
         "O's coverage": coverage_bytes(scene),
         # Made and freed again, never two at once: the real scene's G-buffer while the panels
         # are drawn, or the method's largest set-up target.

@@ -98,11 +98,6 @@ def sides_2d(info: dict) -> dict[str, int]:
     return sides
 
 
-def max_2d_side(ctx) -> int:
-    """The largest side of a 2D target ``ctx`` can draw into."""
-    return min(sides_2d(ctx.info).values(), default=4096)
-
-
 def in_context(method):
     """A method of an object holding ``self.ctx`` run with that context current (a process may hold several)."""
     import functools

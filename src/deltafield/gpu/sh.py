@@ -25,22 +25,23 @@ CLAMPED_COS_0 = np.sqrt(np.pi) / 2.0
 CLAMPED_COS_1 = np.sqrt(np.pi / 3.0)
 
 
+def _two_bands(band_0: float, band_1: float, d: np.ndarray) -> np.ndarray:
+    """(..., 4): ``band_0``, then ``band_1`` times the direction ``d`` (..., 3)."""
+    d = np.asarray(d, dtype=np.float64)
+    out = np.empty(d.shape[:-1] + (4,))
+    out[..., 0] = band_0
+    out[..., 1:] = band_1 * d
+    return out
+
+
 def basis(w: np.ndarray) -> np.ndarray:
     """SH basis evaluated at unit directions ``w`` (..., 3) -> (..., 4)."""
-    w = np.asarray(w, dtype=np.float64)
-    out = np.empty(w.shape[:-1] + (4,))
-    out[..., 0] = Y0
-    out[..., 1:] = Y1 * w
-    return out
+    return _two_bands(Y0, Y1, w)
 
 
 def clamped_cos(n: np.ndarray) -> np.ndarray:
     """Coefficients of max(0, n . w) for unit ``n`` (..., 3) -> (..., 4)."""
-    n = np.asarray(n, dtype=np.float64)
-    out = np.empty(n.shape[:-1] + (4,))
-    out[..., 0] = CLAMPED_COS_0
-    out[..., 1:] = CLAMPED_COS_1 * n
-    return out
+    return _two_bands(CLAMPED_COS_0, CLAMPED_COS_1, n)
 
 
 def rect_solid_angle(corner_vectors: np.ndarray) -> float:

@@ -90,9 +90,8 @@ def register_method_settings(method: str, model: type[MethodSettings]) -> None:
     """Make ``method``'s settings known (``deltafield.methods.registry.register`` calls it)."""
     if not (isinstance(model, type) and issubclass(model, MethodSettings) and dataclasses.is_dataclass(model)):
         raise TypeError(f"method {method}: its settings must be a MethodSettings dataclass, not {model!r}")
-    common = {d.flat for d in common_declarations()} | {d.name for d in common_declarations()}
     for new in declarations_of(model, (method,)):
-        if new.flat in common or new.name in common:
+        if new.flat in _COMMON_NAMES or new.name in _COMMON_NAMES:
             raise TypeError(f"method {method}: {new.name} is a common setting (scene/settings.py)")
         for other in flat_declarations().get(new.flat, ()):
             if not other.same_setting(new):

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..context import max_2d_side
+from ..context import sides_2d
 from .base import MeshPass, draw_meshes
 
 
@@ -32,14 +32,25 @@ def sample_layout(samples: int, max_multisamples: int, max_scale: int = 4,
     return multisamples, scale
 
 
-def largest_scale(size: tuple[int, int], max_side: int) -> int:
-    """The most pixels per camera pixel side (at most 4) a target of ``max_side`` holds (at least 1)."""
-    return max(1, min(4, max_side // max(size)))
-
-
 def is_software(renderer: str) -> bool:
     """A GL renderer string of a software rasteriser (Mesa's llvmpipe, softpipe, swrast)."""
     return any(name in renderer.lower() for name in ("llvmpipe", "softpipe", "swrast"))
+
+
+def coverage_layout(samples: int, size: tuple[int, int], info: dict) -> tuple[int, int]:
+    """(multisamples, scale) of a coverage target of ``samples`` for a camera of
+    ``size`` under the GL limits ``info`` (a context's ``info``, or limits.gl_limits())."""
+    max_side = min(sides_2d(info).values(), default=4096)
+    return sample_layout(samples, int(info.get("GL_MAX_SAMPLES") or 1), max(1, min(4, max_side // max(size))),
+                         is_software(str(info.get("GL_RENDERER", ""))))
+
+
+def coverage_bytes(samples: int, size: tuple[int, int], info: dict) -> int:
+    """Bytes of the target :meth:`CoveragePass.make_target` makes: the 8-bit fine
+    texture, its depth, and with multisampling an 8-bit colour of as many samples."""
+    multisamples, scale = coverage_layout(samples, size, info)
+    fine = size[0] * scale * size[1] * scale
+    return fine + fine * 4 * multisamples + (fine * multisamples if multisamples > 1 else 0)
 
 
 def screen_box(clip_from_world: np.ndarray, lo_world: np.ndarray, hi_world: np.ndarray,
@@ -98,8 +109,7 @@ class CoveragePass(MeshPass):
         import moderngl
 
         ctx = self.ctx
-        multisamples, scale = sample_layout(samples, ctx.max_samples, largest_scale(size, max_2d_side(ctx)),
-                                            is_software(ctx.info["GL_RENDERER"]))
+        multisamples, scale = coverage_layout(samples, size, ctx.info)
         fine_size = (size[0] * scale, size[1] * scale)
         fine = ctx.texture(fine_size, 1, dtype="f1")
         fine.filter = (moderngl.NEAREST, moderngl.NEAREST)

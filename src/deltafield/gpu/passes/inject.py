@@ -31,6 +31,13 @@ class InjectionOffsets:
     lookup_offset_cells: float
     direct_rho_term: bool
 
+    @classmethod
+    def vpls_only(cls, vpl_offset_cells: float) -> "InjectionOffsets":
+        """For an injection whose arriving light nobody reads (dvct: its split
+        variant has no direct terms; its whole fields' arriving light lands in the
+        atlas triple the cones never read): the rest as the DLPV's defaults."""
+        return cls(vpl_offset_cells, 0.5, True)
+
 
 class _Injection:
     """The shader of both injection passes, in one variant."""

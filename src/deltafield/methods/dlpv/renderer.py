@@ -16,7 +16,6 @@ propagates too, in a second field (docs/radiometry.md has both readings).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -63,6 +62,11 @@ class DirectDelta:
     fields: int = 1  # 2: it propagates with the bounce, in a second field (dlpv's propagate_direct)
     rho_term: bool = True  # rho's direct term injected: the paper's two-step injection (dlpv's direct_injection)
     unpropagated: bool = False  # it joins the published field without propagating (dlpv, one field)
+
+    @property
+    def in_volume(self) -> bool:
+        """The volume holds it (dlpv): the delta-only panel reads the volume and draws no light again."""
+        return self.fields == 2 or self.unpropagated
 
 
 class DeltaVolume(Part):
@@ -165,12 +169,9 @@ class DLPVRenderer(Renderer):
 
     @classmethod
     def cost(cls, scene) -> MethodCost:
-        # The delta-only panel reads the volume as it is: no light is drawn again.
-        return dataclasses.replace(cls.parts_cost(scene), delta_panel_relights=False)
-
-    @classmethod
-    def parts_cost(cls, scene) -> MethodCost:
-        return RSMInjection.cost(scene) + DeltaVolume.cost(scene, cls.direct_delta(scene.settings).fields)
+        direct = cls.direct_delta(scene.settings)
+        return RSMInjection.cost(scene) + DeltaVolume.cost(scene, direct.fields) + \
+            MethodCost(delta_panel_relights=not direct.in_volume)
 
     def set_up_method(self) -> None:
         s = self.scene.settings
@@ -207,10 +208,6 @@ class DLPVSMRenderer(DLPVRenderer):
     @classmethod
     def direct_delta(cls, settings) -> DirectDelta:
         return DirectDelta()
-
-    @classmethod
-    def cost(cls, scene) -> MethodCost:
-        return cls.parts_cost(scene)
 
     # dr's direct delta: each light shades the G-buffer with both maps, and the
     # delta-only panel shades the surfaces O hid.

@@ -133,9 +133,7 @@ class DVCTRenderer(DRRenderer):
         if own.real_radiance == "photo" and self.scene.render_background:
             raise InputError(f"{self.scene.source}: settings.dvct_real_radiance: \"photo\" needs a photo "
                              "(background.image); this scene's background is a render of its real scene")
-        # The split injection reads the VPL offset alone; the whole fields' arriving light lands in the
-        # atlas triple the cones never read (the lookup offset and two-step term are the DLPV's defaults).
-        self.injection = RSMInjection(ctx, s, grid, "dvct", InjectionOffsets(own.vpl_offset_cells, 0.5, True),
+        self.injection = RSMInjection(ctx, s, grid, "dvct", InjectionOffsets.vpls_only(own.vpl_offset_cells),
                                       first_object_id=len(self.real) + 1)
         self.gather_pass = ConeGatherPass.shared(ctx)
         self.voxels = VoxelScene(ctx, s, grid, self.scene.real, self.synthetic_inside, self.scene.environment,
